@@ -1,0 +1,122 @@
+"""Guidance laws: vehicle and pad kinematics in, desired acceleration (NED, m/s^2) out.
+
+Every law here is batched over N vehicles, pure numpy (no torch: the companion runs
+it), and stateful only where the law needs memory (integrators), with ``reset`` to
+clear it for chosen vehicles. The environment, the evaluation and the companion call
+the same objects.
+
+==========  =========================================================================
+law         what it does
+==========  =========================================================================
+pid-rel     the paper's PID_rel benchmark: tracks a descent rate *relative to the
+            pad*, min(v_max, k_h h), with a PI loop on relative vertical velocity,
+            and centres over the pad with a PD on relative horizontal position.
+pid-abs     the paper's PID_abs benchmark: position tracking only. A P loop on the
+            position error to the pad makes a velocity command (descent added), a
+            PI loop tracks it on the vehicle's *own* velocity: it never sees the
+            pad's velocity, only where the pad is.
+==========  =========================================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from companion.observation import ACCEL_LIMIT_NED_M_S2
+
+D = 2
+
+
+class Kinematics(NamedTuple):
+    """What guidance sees, each ``(N, 3)`` NED: vehicle p, v, measured a; pad p, v, a."""
+
+    vehicle_pos_ned_m: np.ndarray
+    vehicle_vel_ned_m_s: np.ndarray
+    vehicle_accel_ned_m_s2: np.ndarray
+    pad_pos_ned_m: np.ndarray
+    pad_vel_ned_m_s: np.ndarray
+    pad_accel_ned_m_s2: np.ndarray
+
+
+class GuidanceLaw(Protocol):
+    name: str
+
+    def reset(self, index: np.ndarray | slice) -> None:
+        """Forget any memory (integrators) of the vehicles ``index``."""
+
+    def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
+        """Desired acceleration ``(N, 3)`` NED m/s^2, within ACCEL_LIMIT_NED_M_S2."""
+
+
+@dataclass
+class PidRel:
+    """PID_rel: descend at a rate relative to the pad that shrinks with height."""
+
+    n: int
+    descent_max_m_s: float = 1.0  # relative descent rate far from the pad
+    descent_gain_1_s: float = 0.4  # rate = min(max, gain * height)
+    kp_vz_1_s: float = 2.0
+    ki_vz_1_s2: float = 0.5
+    kp_xy_1_s2: float = 1.0
+    kd_xy_1_s: float = 1.6
+    name: str = "pid-rel"
+
+    def __post_init__(self) -> None:
+        self._integral = np.zeros(self.n)
+
+    def reset(self, index: np.ndarray | slice) -> None:
+        self._integral[index] = 0.0
+
+    def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
+        rel_pos = k.vehicle_pos_ned_m - k.pad_pos_ned_m
+        rel_vel = k.vehicle_vel_ned_m_s - k.pad_vel_ned_m_s
+        height = np.maximum(-rel_pos[:, D], 0.0)
+        v_ref = np.minimum(self.descent_max_m_s, self.descent_gain_1_s * height)  # down-positive
+        err = v_ref - rel_vel[:, D]
+        self._integral += err * dt_s
+        out = np.empty_like(rel_pos)
+        out[:, :D] = -self.kp_xy_1_s2 * rel_pos[:, :D] - self.kd_xy_1_s * rel_vel[:, :D]
+        out[:, D] = self.kp_vz_1_s * err + self.ki_vz_1_s2 * self._integral
+        return np.clip(out, -ACCEL_LIMIT_NED_M_S2, ACCEL_LIMIT_NED_M_S2)
+
+
+@dataclass
+class PidAbs:
+    """PID_abs: position tracking only; velocity loop on the vehicle's own velocity."""
+
+    n: int
+    descent_max_m_s: float = 1.0
+    descent_gain_1_s: float = 0.4
+    kp_pos_1_s: float = 1.0  # position error -> velocity command (horizontal)
+    kp_vel_1_s: float = 2.0  # velocity error -> acceleration
+    ki_vel_1_s2: float = 0.5
+    name: str = "pid-abs"
+
+    def __post_init__(self) -> None:
+        self._integral = np.zeros((self.n, 3))
+
+    def reset(self, index: np.ndarray | slice) -> None:
+        self._integral[index] = 0.0
+
+    def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
+        err_pos = k.pad_pos_ned_m - k.vehicle_pos_ned_m
+        height = np.maximum(err_pos[:, D], 0.0)
+        v_cmd = self.kp_pos_1_s * err_pos
+        v_cmd[:, D] = np.minimum(self.descent_max_m_s, self.descent_gain_1_s * height)
+        err_vel = v_cmd - k.vehicle_vel_ned_m_s
+        self._integral += err_vel * dt_s
+        out = self.kp_vel_1_s * err_vel + self.ki_vel_1_s2 * self._integral
+        return np.clip(out, -ACCEL_LIMIT_NED_M_S2, ACCEL_LIMIT_NED_M_S2)
+
+
+BASELINES = {"pid-rel": PidRel, "pid-abs": PidAbs}
+
+
+def make_baseline(name: str, n: int) -> GuidanceLaw:
+    try:
+        return BASELINES[name](n)
+    except KeyError:
+        raise ValueError(f"unknown guidance {name!r}; known: {', '.join(BASELINES)}") from None

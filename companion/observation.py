@@ -1,0 +1,153 @@
+"""THE policy contract: relative state -> observation vector, and action -> acceleration.
+
+Training, evaluation and the companion all build observations and scale actions with
+the functions here, so they cannot drift apart. Everything is NED, SI units, and
+batched over a leading axis (a single state is a batch of one).
+
+Observation layouts
+-------------------
+A policy file names the layout it expects; :func:`build_observation` builds exactly it.
+
+``paper9-v1`` (paper Eq. 11), 9 values:
+
+=====  ==================  ===============================================  ======
+index  name                meaning                                          unit
+=====  ==================  ===============================================  ======
+0-2    ``rel_pos_ned``     vehicle minus pad position, N E D                m
+3-5    ``rel_vel_ned``     vehicle minus pad velocity, N E D                m/s
+6-8    ``accel_ned``       vehicle measured (achieved) acceleration, N E D  m/s^2
+=====  ==================  ===============================================  ======
+
+``deck12-v1``, 12 values: ``paper9-v1`` followed by
+
+=====  ==================  ===============================================  ======
+9      ``pad_vel_d``       pad vertical velocity (down-positive)            m/s
+10     ``pad_acc_d``       pad vertical acceleration (down-positive)        m/s^2
+11     ``vel_d``           vehicle vertical velocity (down-positive)        m/s
+=====  ==================  ===============================================  ======
+
+The paper's 9 values only give the vehicle-minus-deck vertical velocity, so a policy
+cannot tell its own motion from the deck's and cannot time a touchdown on the heave
+cycle (FINDINGS.md). ``deck12`` adds what the beacon and the autopilot provide anyway.
+
+Action (paper Eq. 12)
+---------------------
+Three values in [-1, 1]: desired acceleration N, E, D, scaled by :func:`action_to_accel`
+to the VSQP hover limits ``ACCEL_LIMIT_NED_M_S2`` = (2.0, 2.0, 2.5) m/s^2. Horizontal
+2 m/s^2 needs about 11.5 deg of tilt, well inside the hover envelope of the VSQP's
+ANDI controller; vertically 2.5 m/s^2 keeps the thrust between 0.75 g and 1.25 g.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+ACCEL_LIMIT_NED_M_S2 = np.array([2.0, 2.0, 2.5])
+ACTION_DIM = 3
+D = 2  # the down axis
+
+
+@dataclass(frozen=True)
+class Layout:
+    """An observation layout: its name (with version) and its named fields.
+
+    Each field has a width and a declared bound (the observation space is
+    ``[-bound, bound]``): generous physical limits that a landing episode, which ends
+    10 m from the pad or 25 m above it, does not reach.
+    """
+
+    name: str
+    fields: tuple[tuple[str, int, float], ...]  # (field name, width, bound) in order
+
+    @property
+    def size(self) -> int:
+        return sum(width for _, width, _ in self.fields)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        return np.concatenate([np.full(width, bound) for _, width, bound in self.fields])
+
+    def slice(self, field_name: str) -> slice:
+        start = 0
+        for name, width, _ in self.fields:
+            if name == field_name:
+                return slice(start, start + width)
+            start += width
+        raise KeyError(f"layout {self.name} has no field {field_name!r}")
+
+
+POS_BOUND_M, VEL_BOUND_M_S, ACC_BOUND_M_S2 = 100.0, 50.0, 20.0
+_PAPER = (
+    ("rel_pos_ned", 3, POS_BOUND_M),
+    ("rel_vel_ned", 3, VEL_BOUND_M_S),
+    ("accel_ned", 3, ACC_BOUND_M_S2),
+)
+_DECK = (("pad_vel_d", 1, VEL_BOUND_M_S), ("pad_acc_d", 1, ACC_BOUND_M_S2), ("vel_d", 1, VEL_BOUND_M_S))
+LAYOUTS: dict[str, Layout] = {
+    "paper9-v1": Layout("paper9-v1", _PAPER),
+    "deck12-v1": Layout("deck12-v1", _PAPER + _DECK),
+}
+DEFAULT_LAYOUT = "paper9-v1"
+
+REL_POS = LAYOUTS["deck12-v1"].slice("rel_pos_ned")
+REL_VEL = LAYOUTS["deck12-v1"].slice("rel_vel_ned")
+ACCEL = LAYOUTS["deck12-v1"].slice("accel_ned")
+PAD_VEL_D = LAYOUTS["deck12-v1"].slice("pad_vel_d")
+PAD_ACC_D = LAYOUTS["deck12-v1"].slice("pad_acc_d")
+VEL_D = LAYOUTS["deck12-v1"].slice("vel_d")
+
+
+def get_layout(name: str) -> Layout:
+    try:
+        return LAYOUTS[name]
+    except KeyError:
+        raise ValueError(f"unknown observation layout {name!r}; known: {', '.join(LAYOUTS)}") from None
+
+
+def build_observation(
+    layout: str | Layout,
+    vehicle_pos_ned_m: np.ndarray,
+    vehicle_vel_ned_m_s: np.ndarray,
+    vehicle_accel_ned_m_s2: np.ndarray,
+    pad_pos_ned_m: np.ndarray,
+    pad_vel_ned_m_s: np.ndarray,
+    pad_accel_ned_m_s2: np.ndarray,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Observation ``(N, layout.size)`` float32 from ``(N, 3)`` vehicle and pad kinematics.
+
+    ``out`` may be a preallocated ``(N, size)`` array to fill (the batched env's hot path).
+    """
+    lay = get_layout(layout) if isinstance(layout, str) else layout
+    vp = np.atleast_2d(vehicle_pos_ned_m)
+    n = vp.shape[0]
+    if out is None:
+        out = np.empty((n, lay.size), dtype=np.float32)
+    vv = np.atleast_2d(vehicle_vel_ned_m_s)
+    pv = np.atleast_2d(pad_vel_ned_m_s)
+    # paper9 is a prefix of deck12, so the shared slices serve both layouts.
+    np.subtract(vp, np.atleast_2d(pad_pos_ned_m), out=out[:, REL_POS], casting="same_kind")
+    np.subtract(vv, pv, out=out[:, REL_VEL], casting="same_kind")
+    out[:, ACCEL] = np.atleast_2d(vehicle_accel_ned_m_s2)
+    if lay.name == "deck12-v1":
+        out[:, PAD_VEL_D] = pv[:, D : D + 1]
+        out[:, PAD_ACC_D] = np.atleast_2d(pad_accel_ned_m_s2)[:, D : D + 1]
+        out[:, VEL_D] = vv[:, D : D + 1]
+    return out
+
+
+def action_to_accel(action: np.ndarray) -> np.ndarray:
+    """Normalised action in [-1, 1] (clipped; NaN stays NaN) -> desired acceleration NED
+    in m/s^2, as a new float64 array."""
+    accel = np.array(action, dtype=float)  # a copy: the caller's array is not changed
+    np.minimum(accel, 1.0, out=accel)
+    np.maximum(accel, -1.0, out=accel)
+    accel *= ACCEL_LIMIT_NED_M_S2
+    return accel
+
+
+def accel_to_action(accel_ned_m_s2: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`action_to_accel` (clipped to [-1, 1]), for guidance laws in m/s^2."""
+    return np.clip(np.asarray(accel_ned_m_s2) / ACCEL_LIMIT_NED_M_S2, -1.0, 1.0)

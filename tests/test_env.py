@@ -1,0 +1,175 @@
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import training
+from training.env import (
+    EnvConfig,
+    LandingCore,
+    VSQPShipLandingEnv,
+    env_config,
+    make_vec_env,
+)
+
+
+def test_gymnasium_and_sb3_checkers_pass():
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # SB3's checker warns about problems
+        sb3_check(VSQPShipLandingEnv(), warn=True)
+    gym_check(VSQPShipLandingEnv(), skip_render_check=True)
+
+
+def test_registered_id():
+    env = gym.make(training.ENV_ID, ship="paper", observation="deck12-v1")
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (12,)
+    assert env.action_space.shape == (3,)
+
+
+def test_start_state_follows_eq17():
+    core = LandingCore(2000, EnvConfig(ship="paper"), seeds=range(2000))
+    core.reset_envs(np.arange(2000))
+    rel = core.vehicle.pos_ned_m - core.pad.pos_ned_m
+    assert np.abs(rel[:, :2]).max() <= 1.0 and np.abs(rel[:, :2]).max() > 0.95
+    assert rel[:, 2].min() >= -11.0 and rel[:, 2].max() <= -9.0
+    assert np.abs(core.vehicle.vel_ned_m_s).max() <= 0.5
+    assert np.abs(core.vehicle.accel_ned_m_s2).max() <= 0.05
+    assert np.all(core.vehicle.state[3:] == 0.0)
+
+
+@pytest.mark.parametrize("scenario", ["paper-train", "seastate:4", ("paper-train", "seastate:3")])
+def test_vec_env_equals_single_env(scenario):
+    n = 3
+    vec = make_vec_env(n, ship=scenario)
+    vec.seed(100)
+    obs_vec = vec.reset()
+    singles = [VSQPShipLandingEnv(ship=scenario) for _ in range(n)]
+    obs = [s.reset(seed=100 + i)[0] for i, s in enumerate(singles)]
+    np.testing.assert_array_equal(obs_vec, np.array(obs))
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(500):
+        a = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+        a[:, 2] = rng.uniform(-0.1, 0.6, n)  # mostly down: many episodes end
+        obs_vec, rew_vec, done_vec, info_vec = vec.step(a)
+        for i, env in enumerate(singles):
+            o, r, term, trunc, info = env.step(a[i])
+            assert done_vec[i] == (term or trunc)
+            if term or trunc:
+                ends += 1
+                assert info_vec[i]["outcome"] == info["outcome"]
+                np.testing.assert_array_equal(info_vec[i]["terminal_observation"], o)
+                o, _ = env.reset()
+            np.testing.assert_array_equal(obs_vec[i], o)
+            assert rew_vec[i] == np.float32(r)
+    assert ends > 5
+
+
+def place(core, rel_pos, rel_vel):
+    """Put slot 0 at a chosen state relative to the pad (pad state at its time)."""
+    pad = core.pad
+    core.vehicle.set_state(np.array([0]), pad.pos_ned_m[:1] + rel_pos, pad.vel_ned_m_s[:1] + rel_vel, np.zeros((1, 3)))
+
+
+def one_step(rel_pos, rel_vel, **cfg):
+    core = LandingCore(1, EnvConfig(ship="paper", **cfg), seeds=[0])
+    core.reset_envs(np.array([0]))
+    place(core, np.array([rel_pos]), np.array([rel_vel]))
+    result = core.step(np.zeros((1, 3)))
+    return core, result
+
+
+def test_soft_touchdown_is_landed_with_metrics():
+    core, result = one_step([0.1, 0.0, -0.12], [0.0, 0.0, 0.3])
+    assert result["terminated"][0] and result["touchdown"][0]
+    info = core.episode_infos(np.array([0]), result)[0]
+    assert info["outcome"] == "landed"
+    assert 0.0 <= info["v_rel_z"] <= 0.5 and info["d_xy"] == pytest.approx(0.1, abs=0.05)
+    assert info["ttc"] == pytest.approx(0.1)
+    assert info["v_dz"] == pytest.approx(abs(core.vehicle.vel_ned_m_s[0, 2]))
+
+
+def test_hard_touchdown_is_crashed():
+    core, result = one_step([0.0, 0.0, -0.3], [0.0, 0.0, 3.0])
+    assert core.episode_infos(np.array([0]), result)[0]["outcome"] == "crashed"
+
+
+def test_touchdown_off_the_pad_is_crashed():
+    core, result = one_step([1.0, 0.0, -0.12], [0.0, 0.0, 0.3])
+    assert core.episode_infos(np.array([0]), result)[0]["outcome"] == "crashed"
+
+
+def test_leaving_the_area_is_out_of_bounds():
+    core, result = one_step([10.5, 0.0, -5.0], [3.0, 0.0, 0.0])
+    info = core.episode_infos(np.array([0]), result)[0]
+    assert info["outcome"] == "out_of_bounds" and math.isnan(info["v_dz"])
+
+
+def test_over_water_falls_to_the_sea():
+    core, result = one_step([6.0, 0.0, 1.45], [0.0, 0.0, 1.0])
+    assert result["touchdown"][0] and not result["landed"][0]
+
+
+def test_step_limit_truncates():
+    env = VSQPShipLandingEnv(ship="paper", max_episode_s=2.0, start_height_m=20.0)
+    env.reset(seed=1)
+    for _ in range(20):
+        _, _, term, trunc, info = env.step(np.array([0.0, 0.0, -0.05], dtype=np.float32))
+        assert not term
+    assert trunc and info["outcome"] == "timeout" and info["episode"]["l"] == 20
+
+
+def test_config_rejects_unknown_and_bad_values():
+    with pytest.raises(ValueError, match="unknown env config key.*shipp"):
+        env_config({"shipp": "paper"})
+    with pytest.raises(ValueError, match="unknown env config key.*k7"):
+        env_config({"reward": {"k7": 1.0}})
+    with pytest.raises(ValueError, match="unknown ship scenario"):
+        make_vec_env(2, ship="ocean")
+    with pytest.raises(ValueError, match="spectral"):
+        make_vec_env(2, ship="spectral:1.0")
+    with pytest.raises(ValueError, match="physics_substeps"):
+        EnvConfig(physics_substeps=0)
+
+
+def test_config_from_yaml_style_dict():
+    cfg = env_config(
+        {
+            "ship": ["paper-train", "seastate:3"],
+            "reward": {"combination": "R3", "k5": 10.0},
+            "paper_ship": {"heave_amp_m": 0.5},
+        }
+    )
+    assert cfg.ship == ("paper-train", "seastate:3")
+    assert cfg.reward.k5 == 10.0 and cfg.paper_ship.heave_amp_m == 0.5
+
+
+def test_recorded_scenario(usv_record_csv):
+    env = VSQPShipLandingEnv(ship=f"csv:{usv_record_csv}")
+    obs, _ = env.reset(seed=3)
+    assert np.all(np.isfinite(obs))
+
+
+def test_substeps_and_sixth_order_run():
+    vec = make_vec_env(8, model_order=6, physics_substeps=10)
+    vec.seed(0)
+    vec.reset()
+    for _ in range(50):
+        obs, *_ = vec.step(np.zeros((8, 3), dtype=np.float32))
+    assert np.all(np.isfinite(obs))
+
+
+def test_sb3_ppo_learns_a_few_steps_on_the_vec_env():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    vec = VecNormalize(VecMonitor(make_vec_env(16, ship="paper-train")))
+    model = PPO("MlpPolicy", vec, n_steps=32, batch_size=256, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=16 * 32 * 2)
+    assert model.num_timesteps >= 1024

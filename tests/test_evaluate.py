@@ -1,0 +1,84 @@
+import math
+
+import numpy as np
+import pytest
+
+from companion.guidance import Kinematics, PidAbs, PidRel, make_baseline
+from training import demo
+from training.evaluate import format_summary, run_episodes, scenario_config, summarise
+
+
+def test_every_law_meets_the_same_episodes():
+    cfg = scenario_config("paper")
+    _, traj_rel = run_episodes("pid-rel", cfg, 20, seed=5, record_trajectories=True)
+    _, traj_abs = run_episodes("pid-abs", cfg, 20, seed=5, record_trajectories=True)
+    # same start: height above the pad at t = 0 identical for both laws
+    np.testing.assert_array_equal(traj_rel["height_m"][0], traj_abs["height_m"][0])
+    _, traj_other = run_episodes("pid-rel", cfg, 20, seed=6, record_trajectories=True)
+    assert not np.array_equal(traj_rel["height_m"][0], traj_other["height_m"][0])
+
+
+def test_run_is_reproducible_and_summary_has_design_layout():
+    cfg = scenario_config("paper")
+    a, _ = run_episodes("pid-rel", cfg, 30, seed=1)
+    b, _ = run_episodes("pid-rel", cfg, 30, seed=1)
+    assert a == b
+    s = summarise(a, guidance="pid-rel", scenario="paper", seed=1)
+    assert set(s) >= {
+        "guidance",
+        "scenario",
+        "episodes",
+        "seed",
+        "success_rate",
+        "outcomes",
+        "v_dz",
+        "v_rel_z",
+        "d_xy",
+        "ttc",
+    }
+    assert sum(s["outcomes"].values()) == 30
+    assert set(s["v_dz"]) == {"min", "max", "mean", "std", "median"}
+    touched = [i for i in a if i["outcome"] in ("landed", "crashed")]
+    assert s["v_rel_z"]["max"] == pytest.approx(max(i["v_rel_z"] for i in touched))
+    assert "success" in format_summary(s)
+
+
+def test_summary_of_no_touchdown():
+    s = summarise([{"outcome": "timeout", "v_dz": math.nan, "v_rel_z": math.nan, "d_xy": math.nan, "ttc": math.nan}])
+    assert s["success_rate"] == 0.0 and s["v_dz"]["mean"] is None
+
+
+def test_recorded_episodes_start_at_distinct_offsets(usv_record_csv):
+    from training.env import LandingCore
+
+    cfg = scenario_config(f"csv:{usv_record_csv}")
+    infos, _ = run_episodes("pid-rel", cfg, 12, seed=0)
+    assert len(infos) == 12
+    core = LandingCore(12, cfg, seeds=range(12))
+    core.reset_envs(np.arange(12), ship_uniforms=((np.arange(12) + 0.5) / 12)[:, None])
+    assert len(np.unique(core.ship.t0_s)) == 12
+
+
+@pytest.mark.parametrize("law", [PidRel, PidAbs])
+def test_baselines_hold_limits_and_reset(law):
+    n = 4
+    g = law(n)
+    rng = np.random.default_rng(0)
+    k = Kinematics(*(rng.normal(scale=5, size=(n, 3)) for _ in range(6)))
+    a = g.accel(k, 0.1)
+    assert a.shape == (n, 3) and np.all(np.abs(a) <= [2.0, 2.0, 2.5])
+    g.accel(k, 0.1)
+    g.reset(np.array([1]))
+    assert np.all(g._integral[1] == 0) and np.any(g._integral[0] != 0)
+
+
+def test_baseline_names():
+    assert make_baseline("pid-rel", 2).name == "pid-rel"
+    with pytest.raises(ValueError, match="unknown guidance"):
+        make_baseline("lqr", 2)
+
+
+def test_demo_runs(capsys):
+    demo.main(["--episodes", "5", "--record", "/nonexistent.csv"])
+    out = capsys.readouterr().out
+    assert "pid-rel on paper" in out and "pid-abs on paper" in out and "v_dz" in out

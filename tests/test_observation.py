@@ -1,0 +1,56 @@
+import numpy as np
+import pytest
+
+from companion.observation import (
+    ACCEL_LIMIT_NED_M_S2,
+    LAYOUTS,
+    accel_to_action,
+    action_to_accel,
+    build_observation,
+    get_layout,
+)
+
+RNG = np.random.default_rng(3)
+
+
+def kin(n=5):
+    return [RNG.normal(size=(n, 3)) for _ in range(6)]
+
+
+def test_paper_layout_is_eq11():
+    vp, vv, va, pp, pv, pa = kin()
+    obs = build_observation("paper9-v1", vp, vv, va, pp, pv, pa)
+    assert obs.shape == (5, 9) and obs.dtype == np.float32
+    np.testing.assert_allclose(obs[:, 0:3], vp - pp, rtol=1e-6)
+    np.testing.assert_allclose(obs[:, 3:6], vv - pv, rtol=1e-6)
+    np.testing.assert_allclose(obs[:, 6:9], va, rtol=1e-6)
+
+
+def test_deck_layout_appends_heave_terms():
+    vp, vv, va, pp, pv, pa = kin()
+    obs = build_observation("deck12-v1", vp, vv, va, pp, pv, pa)
+    lay = get_layout("deck12-v1")
+    np.testing.assert_allclose(obs[:, :9], build_observation("paper9-v1", vp, vv, va, pp, pv, pa))
+    np.testing.assert_allclose(obs[:, lay.slice("pad_vel_d")][:, 0], pv[:, 2], rtol=1e-6)
+    np.testing.assert_allclose(obs[:, lay.slice("pad_acc_d")][:, 0], pa[:, 2], rtol=1e-6)
+    np.testing.assert_allclose(obs[:, lay.slice("vel_d")][:, 0], vv[:, 2], rtol=1e-6)
+
+
+def test_single_state_is_a_batch_of_one():
+    vp, vv, va, pp, pv, pa = (x[0] for x in kin())
+    assert build_observation("paper9-v1", vp, vv, va, pp, pv, pa).shape == (1, 9)
+
+
+def test_layout_sizes_and_unknown_layout():
+    assert {k: v.size for k, v in LAYOUTS.items()} == {"paper9-v1": 9, "deck12-v1": 12}
+    with pytest.raises(ValueError, match="unknown observation layout"):
+        get_layout("paper10")
+
+
+def test_action_scaling_clips_and_inverts():
+    a = np.array([[0.5, -2.0, 1.0]])
+    acc = action_to_accel(a)
+    np.testing.assert_allclose(acc, [[0.5 * 2.0, -2.0, 2.5]])
+    assert a[0, 1] == -2.0  # input untouched
+    np.testing.assert_allclose(accel_to_action(acc), [[0.5, -1.0, 1.0]])
+    np.testing.assert_allclose(action_to_accel(np.ones(3)), ACCEL_LIMIT_NED_M_S2)

@@ -1,0 +1,425 @@
+"""VSQPShipLanding-v0: land the VSQP (hover mode, ANDI inner loop) on a heaving ship deck.
+
+The environment owns the episode: start state, the 10 Hz guidance step, termination,
+reward and the landing metrics. Dynamics come from ``sitl.vehicle`` and ``sitl.ship``,
+the observation and action scaling from ``companion.observation`` (the contract the
+companion shares), the reward from ``training.rewards``. One batched core steps all
+episodes; :class:`VSQPShipLandingEnv` is that core with N = 1 and
+:class:`VSQPShipLandingVecEnv` the SB3 VecEnv over N, so both give the same
+trajectories for the same seeds.
+
+Observation (``observation: paper9-v1``, paper Eq. 11; float32)
+----------------------------------------------------------------
+=====  ===================================  ======  ==================  =========
+index  value                                unit    typical range       bound
+=====  ===================================  ======  ==================  =========
+0-2    vehicle minus pad position N, E, D   m       +-10, +-10, -25..0  +-100
+3-5    vehicle minus pad velocity N, E, D   m/s     +-3                 +-50
+6-8    vehicle achieved acceleration N,E,D  m/s^2   +-2.5               +-20
+=====  ===================================  ======  ==================  =========
+
+``observation: deck12-v1`` appends pad vertical velocity (m/s), pad vertical
+acceleration (m/s^2) and vehicle vertical velocity (m/s), all down-positive.
+
+Action (paper Eq. 12; float32 in [-1, 1]^3)
+--------------------------------------------
+=====  =====================================  ==========================
+index  value                                  scaled to (m/s^2)
+=====  =====================================  ==========================
+0      desired acceleration north             +-2.0
+1      desired acceleration east              +-2.0
+2      desired acceleration down              +-2.5
+=====  =====================================  ==========================
+
+The command is held for the step (0.1 s) and passed through the vehicle model
+(4th-order by default; ``model_order: 6`` gives Eq. 1).
+
+Starting state (paper Eq. 17)
+-----------------------------
+The pad moves from t = 0 by the chosen ship model. The vehicle starts at the pad's
+position plus U(-1, 1) m per axis and 10 m up, velocity U(-0.5, 0.5) m/s and
+acceleration U(-0.05, 0.05) m/s^2 per axis, higher model states zero.
+
+Episode end
+-----------
+=================  ===========================================================  ==========
+condition          test (after each step)                                       outcome
+=================  ===========================================================  ==========
+touchdown          over the deck (|n|, |e| <= 4 m) and height <= 0.1 m          ``landed``
+                   (paper's landing condition), with v_rel_z <= 0.5 m/s and     or
+                   d_xy <= 0.5 m for ``landed``                                 ``crashed``
+water              off the deck and 1.5 m (freeboard) below the pad             ``crashed``
+leaves the area    |n| or |e| > 10 m from the pad, or height > 25 m             ``out_of_bounds``
+step limit         40 s (400 steps), truncation                                 ``timeout``
+=================  ===========================================================  ==========
+
+At the end ``info`` carries ``outcome`` and the DESIGN.md metrics ``v_dz``,
+``v_rel_z``, ``d_xy``, ``ttc`` (NaN without a touchdown), and ``episode`` (return,
+length, time) as SB3's Monitor writes it.
+
+Reward: ``training.rewards`` (``reward.combination``: R1-R5 or R_final, coefficients).
+
+Version history: v0, first release.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import dacite
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from companion.observation import ACTION_DIM, action_to_accel, build_observation, get_layout
+from sitl.ship import (
+    HarmonicShip,
+    PadState,
+    PaperShipConfig,
+    RecordedShip,
+    ShipBatch,
+    SpectralShipConfig,
+    load_record_csv,
+)
+from sitl.vehicle import VehicleBatch
+from training.rewards import POS_H, RewardConfig, distances, step_reward
+
+_NO_INFO = MappingProxyType({})
+OUTCOMES = ("landed", "crashed", "out_of_bounds", "timeout", "aborted")
+METRICS = ("v_dz", "v_rel_z", "d_xy", "ttc")
+N, E, D = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an episode. Units in the names; defaults as documented."""
+
+    ship: str | tuple[str, ...] = "paper-train"
+    """Ship scenario (see :func:`make_ship`), or several to draw from per episode."""
+    observation: str = "paper9-v1"
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    paper_ship: PaperShipConfig = field(default_factory=PaperShipConfig)
+    model_order: int = 4
+    dt_s: float = 0.1
+    physics_substeps: int = 1
+    max_episode_s: float = 40.0
+    start_height_m: float = 10.0
+    start_pos_spread_m: float = 1.0
+    start_vel_spread_m_s: float = 0.5
+    start_acc_spread_m_s2: float = 0.05
+    landing_height_m: float = 0.1
+    max_impact_m_s: float = 0.5
+    max_offset_m: float = 0.5
+    deck_half_width_m: float = 4.0
+    area_half_width_m: float = 10.0
+    max_height_m: float = 25.0
+    freeboard_m: float = 1.5
+
+    def __post_init__(self) -> None:
+        get_layout(self.observation)
+        if not (self.dt_s > 0 and self.max_episode_s >= self.dt_s):
+            raise ValueError("dt_s must be positive and max_episode_s at least one step")
+        if self.physics_substeps < 1:
+            raise ValueError(f"physics_substeps must be >= 1, got {self.physics_substeps}")
+
+    @property
+    def max_steps(self) -> int:
+        return int(round(self.max_episode_s / self.dt_s))
+
+
+def env_config(data: dict[str, Any] | EnvConfig | None = None, **overrides: Any) -> EnvConfig:
+    """An EnvConfig from a (YAML-style) dict; unknown keys raise naming the key."""
+    if isinstance(data, EnvConfig):
+        data = asdict(data)
+    merged = {**(data or {}), **overrides}
+    for key in ("reward", "paper_ship"):
+        if isinstance(merged.get(key), RewardConfig | PaperShipConfig):
+            merged[key] = asdict(merged[key])
+    if isinstance(merged.get("ship"), list):
+        merged["ship"] = tuple(merged["ship"])
+    try:
+        return dacite.from_dict(EnvConfig, merged, config=dacite.Config(strict=True))
+    except dacite.UnexpectedDataError as exc:
+        raise ValueError(f"unknown env config key(s): {', '.join(sorted(exc.keys))}") from None
+    except dacite.DaciteError as exc:
+        raise ValueError(f"bad env config: {exc}") from None
+
+
+def ship_model_config(spec: str, paper: PaperShipConfig) -> PaperShipConfig | SpectralShipConfig:
+    """A harmonic ship model from a scenario string (not ``csv:``)."""
+    kind, _, arg = spec.partition(":")
+    if kind == "paper":  # the paper's test case, Eq. 19: heave only
+        return PaperShipConfig(**{**asdict(paper), "axes": "z"})
+    if kind == "paper-train":  # Eq. 18: all axes
+        return paper
+    if kind == "spectral":
+        try:
+            hs, tp = (float(x) for x in arg.split(","))
+        except ValueError:
+            raise ValueError(f"spectral scenario needs 'spectral:HS,TP' in metres and seconds, got {spec!r}") from None
+        return SpectralShipConfig(hs_m=hs, tp_s=tp)
+    if kind == "seastate":
+        try:
+            return SpectralShipConfig(sea_state=int(arg))
+        except ValueError as exc:
+            raise ValueError(f"bad sea-state scenario {spec!r}: {exc}") from None
+    raise ValueError(f"unknown ship scenario {spec!r}; use paper, paper-train, spectral:HS,TP, seastate:N or csv:FILE")
+
+
+def make_ship(spec: str | Sequence[str], n: int, horizon_s: float, paper: PaperShipConfig) -> ShipBatch:
+    """Batched ship model for a scenario: ``paper`` (Eq. 19 test case, heave only),
+    ``paper-train`` (Eq. 18, all axes), ``spectral:HS,TP``, ``seastate:N`` (WMO 2-5),
+    ``csv:FILE`` (recorded), or a sequence of harmonic scenarios (one drawn per episode)."""
+    specs = (spec,) if isinstance(spec, str) else tuple(spec)
+    if len(specs) == 1 and specs[0].startswith("csv:"):
+        return RecordedShip(n, load_record_csv(Path(specs[0][4:])), horizon_s)
+    if any(s.startswith("csv:") for s in specs):
+        raise ValueError("a recorded (csv:) scenario cannot be mixed with others")
+    return HarmonicShip(n, [ship_model_config(s, paper) for s in specs])
+
+
+class LandingCore:
+    """N landing episodes stepped together: the whole environment logic, no auto-reset."""
+
+    def __init__(self, n: int, cfg: EnvConfig, seeds: Sequence[int | None] | None = None):
+        self.n = int(n)
+        self.cfg = cfg
+        self.layout = get_layout(cfg.observation)
+        self.vehicle = VehicleBatch(self.n, cfg.model_order, cfg.dt_s / cfg.physics_substeps)
+        self.ship = make_ship(cfg.ship, self.n, cfg.max_episode_s + 2 * cfg.dt_s, cfg.paper_ship)
+        self.t_s = np.zeros(self.n)
+        self.steps = np.zeros(self.n, dtype=np.int64)
+        self.returns = np.zeros(self.n)
+        self.dist = np.zeros((4, self.n))  # training.rewards.distances of the last step
+        self.obs = np.zeros((self.n, self.layout.size), dtype=np.float32)
+        # Pad kinematics at the slots' current times (for guidance laws and logging).
+        self.pad = PadState(np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros((self.n, 3)))
+        self.rngs: list[np.random.Generator] = []
+        self.seed(seeds)
+
+    def seed(self, seeds: Sequence[int | None] | None) -> None:
+        """One generator per episode slot: ``default_rng(seed)`` (fresh entropy for None)."""
+        seeds = [None] * self.n if seeds is None else list(seeds)
+        if len(seeds) != self.n:
+            raise ValueError(f"need {self.n} seeds, got {len(seeds)}")
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+
+    def reset_envs(self, index: np.ndarray, ship_uniforms: np.ndarray | None = None) -> None:
+        """Start new episodes in slots ``index``: ship motion first, then the vehicle.
+
+        ``ship_uniforms`` ``(len(index), ship.n_uniforms)`` replaces the ship's share of
+        the draws (evaluation uses it to spread episodes over a record); the slots'
+        generators advance exactly as without it."""
+        index = np.atleast_1d(np.asarray(index, dtype=np.intp))
+        if index.size == 0:
+            return
+        cfg = self.cfg
+        # One draw per episode: the ship's uniforms, then 9 for the vehicle's start.
+        n_ship = self.ship.n_uniforms
+        draws = np.array([self.rngs[i].random(n_ship + 9) for i in index])
+        pad = self.ship.reset(index, draws[:, :n_ship] if ship_uniforms is None else ship_uniforms)
+        for mine, new in zip(self.pad, pad, strict=True):
+            mine[index] = new
+        u = 2.0 * draws[:, n_ship:] - 1.0
+        start = np.array([0.0, 0.0, -cfg.start_height_m])
+        pos = pad.pos_ned_m + start + cfg.start_pos_spread_m * u[:, 0:3]
+        vel = cfg.start_vel_spread_m_s * u[:, 3:6]
+        acc = cfg.start_acc_spread_m_s2 * u[:, 6:9]
+        self.vehicle.set_state(index, pos, vel, acc)
+        self.t_s[index] = 0.0
+        self.steps[index] = 0
+        self.returns[index] = 0.0
+        self.dist[:, index] = distances(pos - pad.pos_ned_m, vel - pad.vel_ned_m_s)
+        self.obs[index] = build_observation(
+            self.layout, pos, vel, acc, pad.pos_ned_m, pad.vel_ned_m_s, pad.acc_ned_m_s2
+        )
+
+    def step(self, action: np.ndarray) -> dict[str, np.ndarray]:
+        """Advance every slot by one guidance step; returns the per-slot step result."""
+        cfg = self.cfg
+        accel_des = action_to_accel(np.reshape(action, (self.n, ACTION_DIM)))
+        for _ in range(cfg.physics_substeps):
+            self.vehicle.step(accel_des)
+        pad = self.pad = self.ship.advance(cfg.dt_s)
+        self.t_s += cfg.dt_s
+        self.steps += 1
+        v_pos, v_vel, v_acc = self.vehicle.pos_ned_m, self.vehicle.vel_ned_m_s, self.vehicle.accel_ned_m_s2
+        rel_pos = v_pos - pad.pos_ned_m
+        rel_vel = v_vel - pad.vel_ned_m_s
+        dist = distances(rel_pos, rel_vel)
+        height = -rel_pos[:, D]
+        abs_n, abs_e = np.abs(rel_pos[:, N]), np.abs(rel_pos[:, E])
+        over_deck = (abs_n <= cfg.deck_half_width_m) & (abs_e <= cfg.deck_half_width_m)
+        touchdown = (over_deck & (height <= cfg.landing_height_m)) | (height <= -cfg.freeboard_m)
+        d_xy = dist[POS_H]
+        v_rel_z = np.abs(rel_vel[:, D])
+        landed = touchdown & over_deck & (v_rel_z <= cfg.max_impact_m_s) & (d_xy <= cfg.max_offset_m)
+        crashed = touchdown & ~landed
+        area = cfg.area_half_width_m
+        out = ~touchdown & ((abs_n > area) | (abs_e > area) | (height > cfg.max_height_m))
+        terminated = touchdown | out
+        truncated = ~terminated & (self.steps >= cfg.max_steps)
+        reward = step_reward(
+            cfg.reward,
+            self.dist,
+            dist,
+            height,
+            rel_vel,
+            v_vel[:, D],
+            pad.vel_ned_m_s[:, D],
+            touchdown,
+            landed,
+            crashed,
+            out,
+        )
+        self.returns += reward
+        self.dist = dist
+        build_observation(
+            self.layout, v_pos, v_vel, v_acc, pad.pos_ned_m, pad.vel_ned_m_s, pad.acc_ned_m_s2, out=self.obs
+        )
+        return {
+            "reward": reward,
+            "terminated": terminated,
+            "truncated": truncated,
+            "touchdown": touchdown,
+            "landed": landed,
+            "out_of_bounds": out,
+            "v_dz": np.abs(v_vel[:, D]),
+            "v_rel_z": v_rel_z,
+            "d_xy": d_xy,
+        }
+
+    def episode_infos(self, index: np.ndarray, result: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+        """End-of-episode infos of the slots ``index``: ``outcome``, the DESIGN.md metrics
+        (NaN without a touchdown) and SB3's ``episode`` (return, length, time)."""
+        touched = result["touchdown"][index]
+        outcome = np.where(
+            touched,
+            np.where(result["landed"][index], "landed", "crashed"),
+            np.where(result["out_of_bounds"][index], "out_of_bounds", "timeout"),
+        ).tolist()
+        nan = np.where(touched, 0.0, np.nan)
+        columns = {key: (result[key][index] + nan).tolist() for key in ("v_dz", "v_rel_z", "d_xy")}
+        t = self.t_s[index]
+        columns["ttc"] = (t + nan).tolist()
+        rows = zip(
+            outcome,
+            *columns.values(),
+            self.returns[index].tolist(),
+            self.steps[index].tolist(),
+            t.tolist(),
+            strict=True,
+        )
+        return [
+            {"outcome": o, "v_dz": vdz, "v_rel_z": vrz, "d_xy": dxy, "ttc": ttc, "episode": {"r": r, "l": n, "t": tt}}
+            for o, vdz, vrz, dxy, ttc, r, n, tt in rows
+        ]
+
+
+def _spaces(cfg: EnvConfig) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    bounds = get_layout(cfg.observation).bounds.astype(np.float32)
+    obs = gym.spaces.Box(-bounds, bounds, dtype=np.float32)
+    act = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
+    return obs, act
+
+
+class VSQPShipLandingEnv(gym.Env):
+    """The single gymnasium environment (the module docstring is its specification)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: EnvConfig | dict[str, Any] | None = None, render_mode: str | None = None, **kw: Any):
+        self.cfg = env_config(config, **kw)
+        self.observation_space, self.action_space = _spaces(self.cfg)
+        self.render_mode = render_mode
+        self.core = LandingCore(1, self.cfg)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self.core.rngs[0] = self.np_random
+        self.core.reset_envs(np.array([0]))
+        return self.core.obs[0].copy(), {}
+
+    def step(self, action):
+        result = self.core.step(np.asarray(action, dtype=np.float32)[None])
+        terminated = bool(result["terminated"][0])
+        truncated = bool(result["truncated"][0])
+        info = self.core.episode_infos(np.array([0]), result)[0] if terminated or truncated else {}
+        return self.core.obs[0].copy(), float(result["reward"][0]), terminated, truncated, info
+
+
+class VSQPShipLandingVecEnv(VecEnv):
+    """N landing episodes in one numpy step with auto-reset (SB3 VecEnv semantics).
+
+    Slot ``i`` seeded with ``seed + i`` (``seed()``, as SB3 seeds its VecEnvs) follows
+    the same trajectory as ``VSQPShipLandingEnv`` reset with ``seed + i``.
+    """
+
+    def __init__(self, n_envs: int, config: EnvConfig | dict[str, Any] | None = None, **kw: Any):
+        self.cfg = env_config(config, **kw)
+        self.core = LandingCore(n_envs, self.cfg)
+        self.render_mode = None
+        obs_space, act_space = _spaces(self.cfg)
+        super().__init__(n_envs, obs_space, act_space)
+        self._actions: np.ndarray | None = None
+
+    def reset(self):
+        if any(s is not None for s in self._seeds):
+            self.core.seed(self._seeds)
+        self._reset_seeds()
+        self._reset_options()
+        self.core.reset_envs(np.arange(self.num_envs))
+        return self.core.obs.copy()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        result = self.core.step(self._actions)
+        terminated, truncated = result["terminated"], result["truncated"]
+        done = terminated | truncated
+        # Episodes still running share one read-only empty info (SB3 only reads them).
+        infos: list[Any] = [_NO_INFO] * self.num_envs
+        finished = np.flatnonzero(done)
+        if finished.size:
+            final_obs = self.core.obs[finished]
+            ended = self.core.episode_infos(finished, result)
+            for i, info, obs, trunc in zip(
+                finished.tolist(), ended, final_obs, truncated[finished].tolist(), strict=True
+            ):
+                info["terminal_observation"] = obs
+                info["TimeLimit.truncated"] = trunc
+                infos[i] = info
+            self.core.reset_envs(finished)
+        return self.core.obs.copy(), result["reward"].astype(np.float32), done, infos
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [getattr(self, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        raise NotImplementedError("the batched env has no per-env methods")
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+    def _get_indices(self, indices: VecEnvIndices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        if isinstance(indices, int):
+            return [indices]
+        return list(indices)
+
+
+def make_vec_env(n_envs: int, **config: Any) -> VSQPShipLandingVecEnv:
+    """The batched training env: ``make_vec_env(1024, ship="paper-train", reward={...})``."""
+    return VSQPShipLandingVecEnv(n_envs, env_config(config))

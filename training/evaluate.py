@@ -1,0 +1,125 @@
+"""Run guidance laws on landing episodes and summarise the DESIGN.md landing metrics.
+
+``run_episodes`` plays every episode of an evaluation in one batch of the landing
+core: slot ``i`` is seeded ``seed + i``, so every guidance law meets the very same
+ship motion and start states. On recorded motion the episodes are spread over the
+record (stratified offsets), so they start at distinct places.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from companion.guidance import GuidanceLaw, Kinematics, make_baseline
+from companion.observation import accel_to_action
+from sitl.ship import RecordedShip
+from training.env import METRICS, OUTCOMES, EnvConfig, LandingCore, env_config
+
+GuidanceFactory = Callable[[int], GuidanceLaw]
+
+
+def scenario_config(scenario: str, base: EnvConfig | None = None) -> EnvConfig:
+    """The env config of an evaluation scenario (``paper``, ``spectral:HS,TP``, ``csv:FILE``...)."""
+    return env_config(base, ship=scenario)
+
+
+def run_episodes(
+    guidance: str | GuidanceFactory,
+    cfg: EnvConfig,
+    episodes: int,
+    seed: int,
+    record_trajectories: bool = False,
+) -> tuple[list[dict[str, Any]], dict[str, np.ndarray] | None]:
+    """Play ``episodes`` episodes with a guidance law; the end-of-episode infos in slot
+    order and, optionally, the trajectories (time, height above pad, vehicle vertical
+    velocity; NaN after each episode's end)."""
+    core = LandingCore(episodes, cfg, seeds=[seed + i for i in range(episodes)])
+    law = make_baseline(guidance, episodes) if isinstance(guidance, str) else guidance(episodes)
+    index = np.arange(episodes)
+    uniforms = None
+    if isinstance(core.ship, RecordedShip):
+        strata = np.random.default_rng(seed).random(episodes)
+        uniforms = ((index + strata) / episodes)[:, None]
+    core.reset_envs(index, ship_uniforms=uniforms)
+    law.reset(index)
+    infos: list[dict[str, Any] | None] = [None] * episodes
+    active = np.ones(episodes, dtype=bool)
+    traj: dict[str, list[np.ndarray]] = {"t_s": [], "height_m": [], "vel_d_m_s": []}
+    if record_trajectories:
+        _record(traj, core, active)
+    for _ in range(cfg.max_steps):
+        accel = law.accel(_kinematics(core), cfg.dt_s)
+        result = core.step(accel_to_action(accel))
+        if record_trajectories:
+            _record(traj, core, active)  # the slots' final (touchdown) states included
+        ended = np.flatnonzero(active & (result["terminated"] | result["truncated"]))
+        for i, info in zip(ended.tolist(), core.episode_infos(ended, result), strict=True):
+            infos[i] = info
+        active[ended] = False
+        if not active.any():
+            break
+    trajectories = {k: np.array(v) for k, v in traj.items()} if record_trajectories else None
+    return [info for info in infos if info is not None], trajectories
+
+
+def _kinematics(core: LandingCore) -> Kinematics:
+    v = core.vehicle
+    return Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *core.pad)
+
+
+def _record(traj: dict[str, list[np.ndarray]], core: LandingCore, active: np.ndarray) -> None:
+    height = core.pad.pos_ned_m[:, 2] - core.vehicle.pos_ned_m[:, 2]
+    traj["t_s"].append(core.t_s.copy())
+    traj["height_m"].append(np.where(active, height, np.nan))
+    traj["vel_d_m_s"].append(np.where(active, core.vehicle.vel_ned_m_s[:, 2], np.nan))
+
+
+def summarise(infos: Sequence[dict[str, Any]], **header: Any) -> dict[str, Any]:
+    """The DESIGN.md evaluation JSON: header fields, success rate, outcome counts, and
+    min/max/mean/std/median of each metric over every episode that touched down."""
+    counts = Counter(info["outcome"] for info in infos)
+    n = len(infos)
+    out: dict[str, Any] = dict(header)
+    out["episodes"] = n
+    out["success_rate"] = counts["landed"] / n if n else 0.0
+    out["outcomes"] = {name: counts.get(name, 0) for name in OUTCOMES}
+    touched = [info for info in infos if info["outcome"] in ("landed", "crashed")]
+    for key in METRICS:
+        values = np.array([info[key] for info in touched], dtype=float)
+        out[key] = _stats(values)
+    return out
+
+
+def _stats(values: np.ndarray) -> dict[str, float | None]:
+    if values.size == 0:
+        return {"min": None, "max": None, "mean": None, "std": None, "median": None}
+    return {
+        "min": float(values.min()),
+        "max": float(values.max()),
+        "mean": float(values.mean()),
+        "std": float(values.std()),
+        "median": float(np.median(values)),
+    }
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """A short human-readable table of a summary (Table 2 layout)."""
+    lines = [
+        f"{summary.get('guidance', '?')} on {summary.get('scenario', '?')}: "
+        f"{summary['episodes']} episodes, success {100 * summary['success_rate']:.1f} %, "
+        + ", ".join(f"{k} {v}" for k, v in summary["outcomes"].items() if v)
+    ]
+    lines.append(f"  {'metric':<8}{'min':>9}{'max':>9}{'mean':>9}{'std':>9}{'median':>9}")
+    for key in METRICS:
+        s = summary[key]
+        cells = "".join(
+            f"{'-':>9}" if s[c] is None or math.isnan(s[c]) else f"{s[c]:>9.3f}"
+            for c in ("min", "max", "mean", "std", "median")
+        )
+        lines.append(f"  {key:<8}{cells}")
+    return "\n".join(lines)
