@@ -15,6 +15,8 @@ pid-abs     the paper's PID_abs benchmark: position tracking only. A P loop on t
             position error to the pad makes a velocity command (descent added), a
             PI loop tracks it on the vehicle's *own* velocity: it never sees the
             pad's velocity, only where the pad is.
+ppo         a trained policy file (``companion.policy``): builds the observation its
+            layout names, runs the numpy actor, scales the action.
 ==========  =========================================================================
 """
 
@@ -25,7 +27,8 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from companion.observation import ACCEL_LIMIT_NED_M_S2
+from companion.observation import ACCEL_LIMIT_NED_M_S2, action_to_accel, build_observation
+from companion.policy import Policy, load_policy
 
 D = 2
 
@@ -112,11 +115,35 @@ class PidAbs:
         return np.clip(out, -ACCEL_LIMIT_NED_M_S2, ACCEL_LIMIT_NED_M_S2)
 
 
+class PpoGuidance:
+    """A trained policy as a guidance law (memoryless: ``reset`` does nothing)."""
+
+    def __init__(self, policy: Policy, n: int = 1):
+        self.policy = policy
+        self.n = n
+        self.name = "ppo"
+
+    def reset(self, index: np.ndarray | slice) -> None:
+        pass
+
+    def observe(self, k: Kinematics) -> np.ndarray:
+        return build_observation(self.policy.layout, *k)
+
+    def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
+        return action_to_accel(self.policy.act(self.observe(k)))
+
+
 BASELINES = {"pid-rel": PidRel, "pid-abs": PidAbs}
+GUIDANCE_NAMES = ("ppo", "ppo:PATH", *BASELINES)
 
 
-def make_baseline(name: str, n: int) -> GuidanceLaw:
+def make_guidance(name: str, n: int, policy: Policy | None = None) -> GuidanceLaw:
+    """``ppo`` (the shipped policy, or ``policy``), ``ppo:PATH``, ``pid-rel``, ``pid-abs``."""
+    if name == "ppo":
+        return PpoGuidance(policy if policy is not None else load_policy(), n)
+    if name.startswith("ppo:"):
+        return PpoGuidance(load_policy(name[4:]), n)
     try:
         return BASELINES[name](n)
     except KeyError:
-        raise ValueError(f"unknown guidance {name!r}; known: {', '.join(BASELINES)}") from None
+        raise ValueError(f"unknown guidance {name!r}; use one of {', '.join(GUIDANCE_NAMES)}") from None

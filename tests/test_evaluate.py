@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.guidance import Kinematics, PidAbs, PidRel, make_baseline
+from companion.guidance import Kinematics, PidAbs, PidRel, make_guidance
 from training import demo
 from training.evaluate import format_summary, run_episodes, scenario_config, summarise
 
@@ -73,9 +73,9 @@ def test_baselines_hold_limits_and_reset(law):
 
 
 def test_baseline_names():
-    assert make_baseline("pid-rel", 2).name == "pid-rel"
+    assert make_guidance("pid-rel", 2).name == "pid-rel"
     with pytest.raises(ValueError, match="unknown guidance"):
-        make_baseline("lqr", 2)
+        make_guidance("lqr", 2)
 
 
 def test_demo_runs(capsys):

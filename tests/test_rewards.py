@@ -42,11 +42,10 @@ def test_collision_penalties_eq15_eq16():
     assert r_c2(CFG, np.array([0.3]), np.array([-0.2]))[0] == pytest.approx(5 * 0.09 + 6 * 0.04)
 
 
-def reward(cfg, touchdown=False, landed=False, crashed=False, out=False):
+def reward(cfg, touchdown=False, landed=False, crashed=False, out=False, timeout=False):
     b = np.array
-    return step_reward(
-        cfg, OLD, NEW, b([8.0]), NEW_VEL, b([0.3]), b([-0.2]), b([touchdown]), b([landed]), b([crashed]), b([out])
-    )[0]
+    flags = [b([touchdown]), b([landed]), b([crashed]), b([out]), b([timeout])]
+    return step_reward(cfg, OLD, NEW, b([8.0]), NEW_VEL, b([0.3]), b([-0.2]), *flags)[0]
 
 
 @pytest.mark.parametrize("name", sorted(COMBINATIONS))
@@ -82,10 +81,12 @@ def test_extensions_default_off_and_apply():
         crash_penalty=7.0,
         out_of_bounds_penalty=3.0,
         time_penalty=0.01,
+        timeout_penalty=5.0,
     )
     assert reward(cfg, touchdown=True, landed=True) == pytest.approx(base + 10.0 - 0.01)
     assert reward(cfg, touchdown=True, crashed=True) == pytest.approx(base - 7.0 - 0.01)
     assert reward(cfg, out=True) == pytest.approx(reward(CFG) - 3.0 - 0.01)
+    assert reward(cfg, timeout=True) == pytest.approx(reward(CFG) - 5.0 - 0.01)
 
 
 def test_batched_reward_applies_collision_only_where_touched():

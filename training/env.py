@@ -275,6 +275,7 @@ class LandingCore:
             landed,
             crashed,
             out,
+            truncated,
         )
         self.returns += reward
         self.dist = dist

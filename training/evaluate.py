@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.guidance import GuidanceLaw, Kinematics, make_baseline
+from companion.guidance import GuidanceLaw, Kinematics, make_guidance
 from companion.observation import accel_to_action
 from sitl.ship import RecordedShip
 from training.env import METRICS, OUTCOMES, EnvConfig, LandingCore, env_config
@@ -39,7 +39,7 @@ def run_episodes(
     order and, optionally, the trajectories (time, height above pad, vehicle vertical
     velocity; NaN after each episode's end)."""
     core = LandingCore(episodes, cfg, seeds=[seed + i for i in range(episodes)])
-    law = make_baseline(guidance, episodes) if isinstance(guidance, str) else guidance(episodes)
+    law = make_guidance(guidance, episodes) if isinstance(guidance, str) else guidance(episodes)
     index = np.arange(episodes)
     uniforms = None
     if isinstance(core.ship, RecordedShip):

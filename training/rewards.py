@@ -26,7 +26,8 @@ Two readings of the paper made explicit:
 
 Extensions beyond the paper, all zero by default (so the paper's rewards are exact):
 ``landing_bonus`` on a successful landing, ``crash_penalty`` on a crash,
-``out_of_bounds_penalty``, and ``time_penalty`` per step. FINDINGS.md explains why the
+``out_of_bounds_penalty``, ``timeout_penalty`` when the step limit ends an episode,
+and ``time_penalty`` per step. FINDINGS.md explains why the
 paper's reward alone falls into a hover trap.
 """
 
@@ -64,6 +65,7 @@ class RewardConfig:
     landing_bonus: float = 0.0
     crash_penalty: float = 0.0
     out_of_bounds_penalty: float = 0.0
+    timeout_penalty: float = 0.0
     time_penalty: float = 0.0
 
     def __post_init__(self) -> None:
@@ -134,13 +136,15 @@ def step_reward(
     landed: np.ndarray,
     crashed: np.ndarray,
     out_of_bounds: np.ndarray,
+    timed_out: np.ndarray | None = None,
 ) -> np.ndarray:
     """The reward of one step for every episode, ``(N,)``.
 
     ``old_dist`` and ``new_dist`` are :func:`distances` before and after the step,
     ``rel_vel`` the relative velocity after it. ``touchdown`` marks episodes that
     reached the deck (or water) this step; ``landed`` and ``crashed`` split them by the
-    damage limits; ``out_of_bounds`` those that left the area.
+    damage limits; ``out_of_bounds`` those that left the area; ``timed_out`` those
+    whose step limit ran out.
     """
     terms = cfg.terms
     reward = r_p(cfg, old_dist, new_dist)
@@ -158,6 +162,8 @@ def step_reward(
         reward -= cfg.crash_penalty * crashed
     if cfg.out_of_bounds_penalty:
         reward -= cfg.out_of_bounds_penalty * out_of_bounds
+    if cfg.timeout_penalty and timed_out is not None:
+        reward -= cfg.timeout_penalty * timed_out
     if cfg.time_penalty:
         reward -= cfg.time_penalty
     return reward

@@ -1,0 +1,168 @@
+"""The policy file (DESIGN.md): a trained PPO actor that numpy alone can run.
+
+One ``.npz`` file, loaded with ``allow_pickle=False``:
+
+=====================  ==============================================================
+key                    content
+=====================  ==============================================================
+``format``             ``"vsqp-policy-v1"``
+``layout``             observation layout name (``companion.observation.LAYOUTS``)
+``activation``         hidden activation: ``tanh`` or ``relu``
+``w0, b0, w1, ...``    actor layers, ``w`` shaped (out, in); the last one is the
+                       action mean (3 outputs in [-1, 1] after clipping)
+``obs_mean, obs_var``  observation normalisation (SB3 VecNormalize running stats)
+``obs_clip, obs_eps``  ``clip((obs - mean) / sqrt(var + eps), -clip, clip)``
+``accel_limit``        the action scaling it was trained with, m/s^2 N E D
+``config_digest``      SHA-256 of the resolved training config
+``config_json``        the resolved training config, for the record
+=====================  ==============================================================
+
+The forward pass is SB3's deterministic ``predict``: normalise, MLP, action mean,
+clip to [-1, 1]. A file whose layout or action scaling the companion does not
+provide is refused with a :class:`PolicyFileError` naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from companion.observation import ACCEL_LIMIT_NED_M_S2, ACTION_DIM, get_layout
+
+FORMAT = "vsqp-policy-v1"
+ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
+SHIPPED_POLICY = Path(__file__).resolve().parent / "policies" / "default.npz"
+
+
+class PolicyFileError(ValueError):
+    """A policy file that cannot be used; the message names the file."""
+
+
+@dataclass(frozen=True)
+class Policy:
+    """A loaded actor. ``act`` maps observations ``(N, obs_dim)`` to actions ``(N, 3)``."""
+
+    layout: str
+    activation: str
+    weights: tuple[np.ndarray, ...]
+    biases: tuple[np.ndarray, ...]
+    obs_mean: np.ndarray
+    obs_var: np.ndarray
+    obs_clip: float
+    obs_eps: float
+    config_digest: str = ""
+    config_json: str = "{}"
+    path: str = ""
+
+    def __post_init__(self) -> None:
+        size = get_layout(self.layout).size
+        if self.weights[0].shape[1] != size or self.obs_mean.shape != (size,) or self.obs_var.shape != (size,):
+            raise PolicyFileError(f"{self.path}: network input does not match layout {self.layout} ({size} values)")
+        if self.weights[-1].shape[0] != ACTION_DIM:
+            raise PolicyFileError(f"{self.path}: network has {self.weights[-1].shape[0]} outputs, need {ACTION_DIM}")
+        for w, b, w_next in zip(self.weights, self.biases, (*self.weights[1:], None), strict=True):
+            if b.shape != (w.shape[0],) or (w_next is not None and w_next.shape[1] != w.shape[0]):
+                raise PolicyFileError(f"{self.path}: layer shapes do not chain")
+        arrays = (*self.weights, *self.biases, self.obs_mean, self.obs_var)
+        if not all(np.all(np.isfinite(a)) for a in arrays) or np.any(self.obs_var < 0):
+            raise PolicyFileError(f"{self.path}: non-finite weights or normalisation")
+        object.__setattr__(self, "_inv_std", 1.0 / np.sqrt(self.obs_var + self.obs_eps))
+        object.__setattr__(self, "_act", ACTIVATIONS[self.activation])
+
+    @property
+    def obs_size(self) -> int:
+        return self.obs_mean.shape[0]
+
+    def normalise(self, obs: np.ndarray) -> np.ndarray:
+        x = (np.asarray(obs, dtype=np.float64) - self.obs_mean) * self._inv_std
+        return np.clip(x, -self.obs_clip, self.obs_clip)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic actions in [-1, 1] for observations ``(N, obs_dim)`` (or one)."""
+        x = self.normalise(np.atleast_2d(obs))
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            x = x @ w.T + b
+            if i < last:
+                x = self._act(x)
+        return np.clip(x, -1.0, 1.0)
+
+
+def save_policy(path: str | Path, policy: Policy) -> Path:
+    """Write a policy file atomically (temp file in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays: dict[str, np.ndarray] = {
+        "format": np.array(FORMAT),
+        "layout": np.array(policy.layout),
+        "activation": np.array(policy.activation),
+        "obs_mean": policy.obs_mean,
+        "obs_var": policy.obs_var,
+        "obs_clip": np.array(policy.obs_clip),
+        "obs_eps": np.array(policy.obs_eps),
+        "accel_limit": ACCEL_LIMIT_NED_M_S2,
+        "config_digest": np.array(policy.config_digest),
+        "config_json": np.array(policy.config_json),
+    }
+    for i, (w, b) in enumerate(zip(policy.weights, policy.biases, strict=True)):
+        arrays[f"w{i}"] = w.astype(np.float32)
+        arrays[f"b{i}"] = b.astype(np.float32)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez_compressed(f, **arrays)
+    tmp.replace(path)
+    return path
+
+
+def load_policy(path: str | Path = SHIPPED_POLICY) -> Policy:
+    """Read and check a policy file; any problem is a PolicyFileError naming the file."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise PolicyFileError(f"{path}: not a readable policy file ({exc})") from None
+    try:
+        fmt = str(data["format"])
+        if fmt != FORMAT:
+            raise PolicyFileError(f"{path}: format {fmt!r}, this companion reads {FORMAT!r}")
+        layout = str(data["layout"])
+        try:
+            get_layout(layout)
+        except ValueError:
+            raise PolicyFileError(f"{path}: unknown observation layout {layout!r}") from None
+        activation = str(data["activation"])
+        if activation not in ACTIVATIONS:
+            raise PolicyFileError(f"{path}: unknown activation {activation!r}")
+        if not np.allclose(data["accel_limit"], ACCEL_LIMIT_NED_M_S2):
+            raise PolicyFileError(
+                f"{path}: trained with action limits {data['accel_limit'].tolist()} m/s^2, "
+                f"the companion scales with {ACCEL_LIMIT_NED_M_S2.tolist()}"
+            )
+        n_layers = sum(1 for k in data if k.startswith("w") and k[1:].isdigit())
+        if n_layers == 0:
+            raise PolicyFileError(f"{path}: no network layers")
+        weights = tuple(data[f"w{i}"].astype(np.float64) for i in range(n_layers))
+        biases = tuple(data[f"b{i}"].astype(np.float64) for i in range(n_layers))
+        return Policy(
+            layout=layout,
+            activation=activation,
+            weights=weights,
+            biases=biases,
+            obs_mean=data["obs_mean"].astype(np.float64),
+            obs_var=data["obs_var"].astype(np.float64),
+            obs_clip=float(data["obs_clip"]),
+            obs_eps=float(data["obs_eps"]),
+            config_digest=str(data["config_digest"]),
+            config_json=str(data["config_json"]),
+            path=str(path),
+        )
+    except KeyError as exc:
+        raise PolicyFileError(f"{path}: missing entry {exc.args[0]!r}") from None
+    except (ValueError, IndexError) as exc:
+        if isinstance(exc, PolicyFileError):
+            raise
+        raise PolicyFileError(f"{path}: malformed policy file ({exc})") from None

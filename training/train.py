@@ -1,0 +1,301 @@
+"""`vsqp-train`: PPO (stable-baselines3) on the batched landing VecEnv, from one YAML file.
+
+    vsqp-train --config training/configs/final.yaml [--out runs/final] [--resume CKPT]
+               [--total-timesteps N] [--seed K]
+
+The YAML holds three blocks, each a typed dataclass with defaults; unknown keys are
+rejected naming the key and the file:
+
+- ``env``: :class:`training.env.EnvConfig` (ship scenarios, observation layout, the
+  ``reward`` block, episode limits, ...).
+- ``ppo``: :class:`PPOConfig` (SB3 PPO hyperparameters, network, normalisation).
+- ``run``: :class:`RunConfig` (budget, seed, checkpoints, evaluation).
+
+The run directory gets ``config.yaml`` (resolved), ``command.txt``, ``tb/``
+(TensorBoard), ``checkpoints/``, ``model.zip`` + ``vecnormalize.pkl``, the exported
+numpy ``policy.npz`` and ``eval.json`` (the DESIGN.md summary per scenario).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import dacite
+import numpy as np
+import yaml
+
+from training.env import EnvConfig, env_config, make_vec_env
+
+
+class ConfigError(ValueError):
+    """A training config that cannot be used; the message names the file."""
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """SB3 PPO settings. Large minibatches and few epochs keep SB3's update cheap."""
+
+    n_envs: int = 256
+    n_steps: int = 64
+    batch_size: int = 4096
+    n_epochs: int = 5
+    learning_rate: float = 3e-4
+    final_learning_rate: float | None = None  # linear schedule down to this, if set
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    target_kl: float | None = None
+    net_arch: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    log_std_init: float = -0.5
+    normalize_obs: bool = True
+    normalize_reward: bool = True
+    clip_obs: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.activation not in ("tanh", "relu"):
+            raise ValueError(f"activation must be tanh or relu, got {self.activation!r}")
+        if (self.n_envs * self.n_steps) % self.batch_size:
+            raise ValueError("n_envs * n_steps must be a multiple of batch_size")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    total_timesteps: int = 5_000_000
+    seed: int = 0
+    torch_threads: int = 1
+    checkpoint_every: int = 1_000_000  # env steps between checkpoints (0: none)
+    eval_episodes: int = 200
+    eval_scenarios: tuple[str, ...] = ("paper",)
+    eval_seed: int = 1_000_000  # evaluation episodes never share seeds with training
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return json.loads(json.dumps(asdict(self)))
+
+    def digest(self) -> str:
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+
+
+_DACITE = dacite.Config(strict=True, cast=[tuple])
+
+
+def train_config(data: dict[str, Any] | None, name: str = "<config>") -> TrainConfig:
+    """A TrainConfig from a YAML-style dict; errors name ``name`` and the bad key."""
+    data = dict(data or {})
+    unknown = set(data) - {"env", "ppo", "run"}
+    if unknown:
+        raise ConfigError(f"{name}: unknown top-level key(s): {', '.join(sorted(unknown))} (use env, ppo, run)")
+    try:
+        env = env_config(data.get("env") or {})
+    except ValueError as exc:
+        raise ConfigError(f"{name}: env: {exc}") from None
+    blocks = {}
+    for key, cls in (("ppo", PPOConfig), ("run", RunConfig)):
+        try:
+            blocks[key] = dacite.from_dict(cls, data.get(key) or {}, config=_DACITE)
+        except dacite.UnexpectedDataError as exc:
+            raise ConfigError(f"{name}: {key}: unknown key(s): {', '.join(sorted(exc.keys))}") from None
+        except (dacite.DaciteError, ValueError, TypeError) as exc:
+            raise ConfigError(f"{name}: {key}: {exc}") from None
+    return TrainConfig(env=env, **blocks)
+
+
+def load_train_config(path: str | Path) -> TrainConfig:
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    if data is not None and not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping with env, ppo, run")
+    return train_config(data, str(path))
+
+
+def _linear(start: float, end: float):
+    return lambda progress_remaining: end + (start - end) * progress_remaining
+
+
+def export_policy(model, vecnorm, cfg: TrainConfig, path: Path):
+    """SB3 PPO actor + VecNormalize stats -> the numpy policy file."""
+    from companion.policy import Policy, save_policy
+
+    net = model.policy.mlp_extractor.policy_net
+    linears = [m for m in net if hasattr(m, "weight")] + [model.policy.action_net]
+    size = model.observation_space.shape[0]
+    if vecnorm is not None and vecnorm.norm_obs:
+        mean, var = vecnorm.obs_rms.mean, vecnorm.obs_rms.var
+        clip, eps = float(vecnorm.clip_obs), float(vecnorm.epsilon)
+    else:  # identity normalisation, clip far outside the declared bounds
+        mean, var, clip, eps = np.zeros(size), np.ones(size), 1e9, 0.0
+    policy = Policy(
+        layout=cfg.env.observation,
+        activation=cfg.ppo.activation,
+        weights=tuple(lin.weight.detach().cpu().numpy().astype(np.float64) for lin in linears),
+        biases=tuple(lin.bias.detach().cpu().numpy().astype(np.float64) for lin in linears),
+        obs_mean=np.asarray(mean, dtype=np.float64),
+        obs_var=np.asarray(var, dtype=np.float64),
+        obs_clip=clip,
+        obs_eps=eps,
+        config_digest=cfg.digest(),
+        config_json=json.dumps(cfg.to_dict(), sort_keys=True),
+    )
+    save_policy(path, policy)
+    return policy
+
+
+def evaluate_policy_file(policy_path: Path, cfg: TrainConfig) -> list[dict[str, Any]]:
+    from training.evaluate import run_episodes, scenario_config, summarise
+
+    out = []
+    for scenario in cfg.run.eval_scenarios:
+        infos, _ = run_episodes(
+            f"ppo:{policy_path}", scenario_config(scenario, cfg.env), cfg.run.eval_episodes, cfg.run.eval_seed
+        )
+        out.append(summarise(infos, guidance=f"ppo:{policy_path}", scenario=scenario, seed=cfg.run.eval_seed))
+    return out
+
+
+def run(
+    cfg: TrainConfig, out: Path, resume: Path | None = None, progress_bar: bool = True, command: str = ""
+) -> dict[str, Any]:
+    """Train, checkpoint, export and evaluate; returns the run summary (also in ``out``)."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CheckpointCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from training.evaluate import format_summary
+
+    torch.set_num_threads(cfg.run.torch_threads)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+    (out / "command.txt").write_text(command + "\n")
+
+    ppo = cfg.ppo
+    venv = make_vec_env(ppo.n_envs, **asdict(cfg.env))
+    venv.seed(cfg.run.seed)
+    if resume is not None:
+        stats = resume.with_name(resume.name.replace("model", "vecnormalize").replace(".zip", ".pkl"))
+        vec = VecNormalize.load(str(stats), venv) if stats.exists() else venv
+        model = PPO.load(str(resume), env=vec, device="cpu")
+    else:
+        vec = VecNormalize(
+            venv, norm_obs=ppo.normalize_obs, norm_reward=ppo.normalize_reward, clip_obs=ppo.clip_obs, gamma=ppo.gamma
+        )
+        activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[ppo.activation]
+        lr = (
+            ppo.learning_rate
+            if ppo.final_learning_rate is None
+            else _linear(ppo.learning_rate, ppo.final_learning_rate)
+        )
+        model = PPO(
+            "MlpPolicy",
+            vec,
+            n_steps=ppo.n_steps,
+            batch_size=ppo.batch_size,
+            n_epochs=ppo.n_epochs,
+            learning_rate=lr,
+            gamma=ppo.gamma,
+            gae_lambda=ppo.gae_lambda,
+            clip_range=ppo.clip_range,
+            ent_coef=ppo.ent_coef,
+            vf_coef=ppo.vf_coef,
+            max_grad_norm=ppo.max_grad_norm,
+            target_kl=ppo.target_kl,
+            policy_kwargs={
+                "net_arch": {"pi": list(ppo.net_arch), "vf": list(ppo.net_arch)},
+                "activation_fn": activation,
+                "log_std_init": ppo.log_std_init,
+            },
+            tensorboard_log=str(out / "tb"),
+            seed=cfg.run.seed,
+            device="cpu",
+            verbose=0,
+        )
+    callbacks = []
+    if cfg.run.checkpoint_every:
+        callbacks.append(
+            CheckpointCallback(
+                save_freq=max(cfg.run.checkpoint_every // ppo.n_envs, 1),
+                save_path=str(out / "checkpoints"),
+                name_prefix="model",
+                save_vecnormalize=True,
+            )
+        )
+    t0 = time.perf_counter()
+    start_steps = model.num_timesteps
+    model.learn(
+        total_timesteps=cfg.run.total_timesteps,
+        callback=callbacks,
+        progress_bar=progress_bar,
+        reset_num_timesteps=resume is None,
+        tb_log_name="ppo",
+    )
+    wall_s = time.perf_counter() - t0
+    steps = model.num_timesteps - start_steps
+    model.save(str(out / "model.zip"))
+    vec.save(str(out / "vecnormalize.pkl"))
+    export_policy(model, vec, cfg, out / "policy.npz")
+    evaluations = evaluate_policy_file(out / "policy.npz", cfg)
+    summary = {
+        "steps": int(model.num_timesteps),
+        "steps_this_run": int(steps),
+        "wall_s": wall_s,
+        "steps_per_s": steps / wall_s if wall_s > 0 else None,
+        "config_digest": cfg.digest(),
+        "evaluations": evaluations,
+    }
+    tmp = out / "eval.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2))
+    tmp.replace(out / "eval.json")
+    print(f"trained {steps:,} steps in {wall_s:.0f} s ({summary['steps_per_s']:,.0f} steps/s) -> {out}")
+    for s in evaluations:
+        print(format_summary(s))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="vsqp-train", description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, required=True, help="YAML with env, ppo, run blocks")
+    parser.add_argument("--out", type=Path, help="run directory (default runs/<config name>)")
+    parser.add_argument("--resume", type=Path, help="checkpoint model zip to continue from")
+    parser.add_argument("--total-timesteps", type=int, help="override run.total_timesteps")
+    parser.add_argument("--seed", type=int, help="override run.seed")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    try:
+        cfg = load_train_config(args.config)
+        overrides = {k: v for k, v in (("total_timesteps", args.total_timesteps), ("seed", args.seed)) if v is not None}
+        if overrides:
+            cfg = replace(cfg, run=replace(cfg.run, **overrides))
+    except ConfigError as exc:
+        print(f"vsqp-train: {exc}", file=sys.stderr)
+        return 2
+    out = args.out or Path("runs") / args.config.stem
+    command = shlex.join(["vsqp-train", *(argv if argv is not None else sys.argv[1:])])
+    run(cfg, out, resume=args.resume, progress_bar=not args.no_progress, command=command)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
