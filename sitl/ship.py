@@ -139,9 +139,17 @@ def walk_cursor_step(key: np.ndarray) -> np.ndarray:
 
 def walk_at_knot(key: np.ndarray, rw_step_m: np.ndarray, knot: np.ndarray) -> np.ndarray:
     """Random-walk position ``(m, 3)`` at integer knots ``knot`` ``(m,)``: the sum of steps
-    1..knot (the walk starts at zero). Closed form for tests and random access."""
-    out = np.zeros((len(key), N_AXES))
+    1..knot (the walk starts at zero). Closed form for tests and random access; queries
+    that all share one walk (one episode at many times) take one cumulative sum."""
+    m = len(key)
+    out = np.zeros((m, N_AXES))
     top = int(knot.max(initial=0))
+    if top == 0:
+        return out
+    if np.all(key == key[0]) and np.all(rw_step_m == rw_step_m[0]):
+        steps = rw_step_m[0] * walk_normals(np.full(top, key[0]), np.arange(1, top + 1))
+        walk = np.vstack([np.zeros((1, N_AXES)), np.cumsum(steps, axis=0)])
+        return walk[knot]
     for j in range(1, top + 1):
         live = knot >= j
         out[live] += rw_step_m[live] * walk_normals(key[live], np.full(int(live.sum()), j))
@@ -468,6 +476,46 @@ def _rotation(omega_rad_s: np.ndarray, dt_s: float) -> np.ndarray:
     """cos and sin of ``omega dt``, stacked: the phasor rotation of one step."""
     wdt = omega_rad_s * dt_s
     return np.stack([np.cos(wdt), np.sin(wdt)])
+
+
+class TabulatedShip:
+    """One episode of any ship model, served tick by tick from blocks of precomputed
+    states: the closed form evaluated for ``block`` future ticks in one vectorised call.
+
+    For simulators that step one pad at a fixed physics rate (the SITL): per-tick cost
+    is an array lookup instead of a dozen small numpy operations.
+    """
+
+    def __init__(self, ship: ShipBatch, dt_s: float, block: int = 500):
+        if ship.n != 1:
+            raise ValueError("TabulatedShip serves a single episode")
+        self.ship = ship
+        self.n = 1
+        self.dt_s = float(dt_s)
+        self.block = int(block)
+        self.k = 0  # ticks served
+        self._start = 0
+        self._table = self._fill(0)
+
+    @property
+    def t_s(self) -> np.ndarray:
+        return np.array([self.k * self.dt_s])
+
+    def _fill(self, first: int) -> PadState:
+        ticks = np.arange(first, first + self.block)
+        self._start = first
+        return self.ship.state(ticks * self.dt_s, np.zeros(self.block, dtype=np.intp))
+
+    def advance(self, dt_s: float) -> PadState:
+        steps = int(round(dt_s / self.dt_s))
+        if abs(steps * self.dt_s - dt_s) > 1e-9:
+            raise ValueError(f"TabulatedShip steps in multiples of {self.dt_s} s, got {dt_s}")
+        self.k += steps
+        i = self.k - self._start
+        if i >= self.block:
+            self._table = self._fill(self.k)
+            i = 0
+        return PadState(*(x[i : i + 1] for x in self._table))
 
 
 # --------------------------------------------------------------------------------------

@@ -168,9 +168,9 @@ class VehicleBatch:
 def step_states(state: np.ndarray, u: np.ndarray, ad: np.ndarray, bd: np.ndarray) -> np.ndarray:
     """Pure batched step of state-major ``state`` ``(n, ...)`` under ``u`` ``(...)``:
     ``Ad @ state + Bd u``, one matrix product over every vehicle and axis."""
-    n = state.shape[0]
-    out = ad @ state.reshape(n, -1)
-    out += bd[:, None] * np.reshape(u, (1, -1))
+    flat = state.reshape(state.shape[0], -1)
+    out = ad @ flat
+    out += np.multiply.outer(bd, np.ravel(u))
     return out.reshape(state.shape)
 
 

@@ -279,3 +279,31 @@ def test_measured_record_loads(usv_record_csv):
     for _ in range(402):
         s = ship.advance(0.1)
     assert np.all(np.isfinite(s.pos_ned_m)) and np.abs(s.pos_ned_m[:, 2]).max() < 2.0
+
+
+@pytest.mark.parametrize("models", [PaperShipConfig(), SpectralShipConfig(sea_state=4)])
+def test_tabulated_ship_equals_stepping(models):
+    from sitl.ship import TabulatedShip
+
+    a, b = make_ship(models, n=1), make_ship(models, n=1)
+    tab = TabulatedShip(b, 0.01, block=70)
+    for _ in range(500):
+        x, y = a.advance(0.01), tab.advance(0.01)
+    for got, want in zip(y, x, strict=True):
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    assert tab.t_s[0] == pytest.approx(5.0)
+    with pytest.raises(ValueError, match="multiples"):
+        tab.advance(0.015)
+
+
+def test_walk_closed_form_for_one_episode_matches_general_path():
+    from sitl.ship import walk_at_knot
+
+    key = np.full(5, 123456789, dtype=np.int64)
+    step = np.full((5, 3), 0.01)
+    knots = np.array([0, 3, 10, 57, 400])
+    fast = walk_at_knot(key, step, knots)
+    slow = np.array([walk_at_knot(key[i : i + 1], step[i : i + 1], knots[i : i + 1])[0] for i in range(5)])
+    mixed = walk_at_knot(np.array([123456789, 5] * 3, dtype=np.int64)[:5], step, knots)
+    np.testing.assert_allclose(fast, slow, atol=1e-12)
+    np.testing.assert_allclose(mixed[[0, 2, 4]], fast[[0, 2, 4]], atol=1e-12)

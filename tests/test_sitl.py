@@ -1,0 +1,243 @@
+"""The SITL against a pymavlink client over loopback (each test starts its own SITL)."""
+
+import math
+import os
+import signal
+import socket
+
+import numpy as np
+import pytest
+
+from sitl.vehicle import simulate
+from tests.sitl_harness import ACCEL_ONLY, command, mavlink, running_sitl, send_accel, set_mode, wait_for
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def is_(mtype, sysid=1):
+    return lambda m: m.get_type() == mtype and m.get_srcSystem() == sysid
+
+
+def test_heartbeats_from_vehicle_and_ship_beacon():
+    with running_sitl("--speedup", "5") as (_, c):
+        v = wait_for(c, is_("HEARTBEAT", 1), 5)
+        s = wait_for(c, is_("HEARTBEAT", 17), 5)
+        assert v.type == mavlink.MAV_TYPE_QUADROTOR and v.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        assert v.custom_mode == 4 and v.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # GUIDED, armed
+        assert s.type == mavlink.MAV_TYPE_SURFACE_BOAT
+        pos = wait_for(c, is_("GLOBAL_POSITION_INT", 17), 5)
+        assert abs(pos.lat / 1e7 - 51.9) < 0.01
+
+
+def test_mode_arm_takeoff_from_deck_acknowledged():
+    with running_sitl("--start", "deck", "--speedup", "10") as (_, c):
+        hb = wait_for(c, is_("HEARTBEAT"), 5)
+        assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        assert command(c, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5).result == mavlink.MAV_RESULT_FAILED
+        assert set_mode(c, "GUIDED").result == mavlink.MAV_RESULT_ACCEPTED
+        assert command(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == mavlink.MAV_RESULT_ACCEPTED
+        assert command(c, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5).result == mavlink.MAV_RESULT_ACCEPTED
+        up = wait_for(
+            c, lambda m: m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 1 and m.relative_alt > 4500, 30
+        )
+        assert up is not None
+        state = wait_for(c, is_("EXTENDED_SYS_STATE"), 5)
+        assert state.landed_state in (mavlink.MAV_LANDED_STATE_IN_AIR, mavlink.MAV_LANDED_STATE_TAKEOFF)
+        # disarm in flight is refused without the force magic
+        assert command(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == mavlink.MAV_RESULT_FAILED
+
+
+def test_arming_refused_in_land_mode():
+    with running_sitl("--start", "deck", "--speedup", "5") as (_, c):
+        assert set_mode(c, "LAND").result == mavlink.MAV_RESULT_ACCEPTED
+        assert command(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == mavlink.MAV_RESULT_FAILED
+        assert wait_for(c, lambda m: m.get_type() == "STATUSTEXT" and "not armable" in m.text, 5)
+
+
+def collect_velocity(c, seconds_sim, start_ms):
+    out = []
+    while True:
+        m = wait_for(c, is_("LOCAL_POSITION_NED"), 5)
+        if m is None:
+            break
+        if m.time_boot_ms >= start_ms:
+            out.append((m.time_boot_ms / 1000.0, m.vx))
+        if m.time_boot_ms > start_ms + seconds_sim * 1000:
+            break
+    return np.array(out)
+
+
+def test_acceleration_setpoint_gives_the_model_step_response():
+    # real time keeps the client's 20 Hz setpoints dense in simulated time
+    with running_sitl("--speedup", "1", "--ship", "paper") as (_, c):
+        command(c, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20_000)
+        first = wait_for(c, is_("LOCAL_POSITION_NED"), 5)
+        start_ms = first.time_boot_ms
+        samples = []
+        import time as _t
+
+        t_end = _t.monotonic() + 2.5
+        while _t.monotonic() < t_end:
+            send_accel(c, 1.0, 0.0, 0.0)
+            m = wait_for(c, is_("LOCAL_POSITION_NED"), 1)
+            if m is not None:
+                samples.append((m.time_boot_ms / 1000.0, m.vx))
+        data = np.array(samples)
+        # model: velocity under a unit step from rest (6th order), at 1 ms resolution
+        v_model = simulate(6, 0.001, np.ones(4000))[:, 1]
+        best = math.inf
+        for onset in np.arange(start_ms / 1000.0 - 0.2, start_ms / 1000.0 + 0.5, 0.005):
+            k = np.round((data[:, 0] - onset) / 0.001).astype(int)
+            pred = np.where(k > 0, v_model[np.clip(k, 0, len(v_model) - 1)], 0.0)
+            best = min(best, float(np.max(np.abs(pred - data[:, 1]))))
+        assert data[-1, 1] > 1.2  # it accelerated north (ideal 2.0 m/s after 2 s, less the lag)
+        assert best < 0.03, best  # the shape is the model's, not a constant
+
+
+def test_setpoints_ignored_outside_guided():
+    with running_sitl("--speedup", "10") as (_, c):
+        assert set_mode(c, "LOITER").result == mavlink.MAV_RESULT_ACCEPTED
+        for _ in range(40):
+            send_accel(c, 2.0, 0.0, 0.0)
+            m = wait_for(c, is_("LOCAL_POSITION_NED"), 2)
+        assert abs(m.vx) < 0.05
+        t = wait_for(c, is_("POSITION_TARGET_LOCAL_NED"), 5)
+        assert t.type_mask == 0xFFFF
+
+
+def test_guided_timeout_brakes_and_holds():
+    with running_sitl("--speedup", "10") as (_, c):
+        for _ in range(15):
+            send_accel(c, 1.5, 0.0, 0.0)
+            wait_for(c, is_("LOCAL_POSITION_NED"), 2)
+        moving = wait_for(c, is_("LOCAL_POSITION_NED"), 2)
+        assert moving.vx > 0.3
+        note = wait_for(c, lambda m: m.get_type() == "STATUSTEXT" and "timeout" in m.text, 20)
+        assert note is not None
+        stopped = wait_for(
+            c, lambda m: is_("LOCAL_POSITION_NED")(m) and m.time_boot_ms > moving.time_boot_ms + 12000, 30
+        )
+        assert abs(stopped.vx) < 0.1
+
+
+def test_message_interval_honoured():
+    with running_sitl("--speedup", "5") as (_, c):
+        ack = command(c, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, 20_000)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        times = []
+        first = wait_for(c, is_("ATTITUDE"), 5).time_boot_ms
+        while not times or times[-1] < first + 3000:
+            m = wait_for(c, is_("ATTITUDE"), 5)
+            if m.time_boot_ms > first + 1000:
+                times.append(m.time_boot_ms)
+        rate = (len(times) - 1) / ((times[-1] - times[0]) / 1000.0)
+        assert rate == pytest.approx(50.0, rel=0.1)
+        ack = command(c, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, -1)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        c.mav.command_long_send(
+            1, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0
+        )
+        reply = wait_for(c, lambda m: m.get_type() == "MESSAGE_INTERVAL", 5)
+        assert reply.interval_us == -1
+        ack = command(c, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        assert wait_for(c, is_("HOME_POSITION"), 5) is not None
+
+
+def test_parameters_listed_and_set():
+    with running_sitl("--speedup", "20") as (_, c):
+        c.mav.param_request_list_send(1, 1)
+        names = {}
+        while True:
+            m = wait_for(c, lambda m: m.get_type() == "PARAM_VALUE", 2)
+            if m is None:
+                break
+            names[m.param_id] = m
+            if len(names) == m.param_count:
+                break
+        assert {"GUID_TIMEOUT", "LAND_SPEED", "SIM_SPEEDUP"} <= set(names)
+        assert names["SIM_SPEEDUP"].param_value == pytest.approx(20.0)
+        c.mav.param_set_send(1, 1, b"GUID_TIMEOUT", 1.5, mavlink.MAV_PARAM_TYPE_REAL32)
+        m = wait_for(c, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "GUID_TIMEOUT", 5)
+        assert m.param_value == pytest.approx(1.5)
+        c.mav.param_set_send(1, 1, b"GUID_TIMEOUT", float("nan"), mavlink.MAV_PARAM_TYPE_REAL32)
+        m = wait_for(c, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "GUID_TIMEOUT", 5)
+        assert m.param_value == pytest.approx(1.5)  # refused, old value announced
+        c.mav.param_request_read_send(1, 1, b"LAND_SPEED", -1)
+        m = wait_for(c, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "LAND_SPEED", 5)
+        assert m.param_value == pytest.approx(50.0)
+
+
+def test_touchdown_reported_with_impact_velocity():
+    with running_sitl("--speedup", "20", "--ship", "paper") as (_, c):
+        assert set_mode(c, "LAND").result == mavlink.MAV_RESULT_ACCEPTED
+        note = wait_for(c, lambda m: m.get_type() == "STATUSTEXT" and ("Touchdown" in m.text or "Crash" in m.text), 60)
+        assert note is not None, "no touchdown"
+        assert "impact" in note.text and "m/s" in note.text
+        impact = float(note.text.split("impact")[1].split("m/s")[0])
+        assert 0.0 < impact < 3.0
+        state = wait_for(
+            c, lambda m: is_("EXTENDED_SYS_STATE")(m) and m.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND, 10
+        )
+        assert state is not None
+
+
+def test_malformed_and_foreign_packets_are_ignored():
+    with running_sitl("--speedup", "5") as (proc, c):
+        rng = np.random.default_rng(0)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        addr = next(iter(c.clients))  # the SITL's address, as the client saw it
+        for _ in range(200):
+            sock.sendto(rng.bytes(int(rng.integers(1, 300))), addr)
+        good = c.mav.heartbeat_encode(6, 8, 0, 0, 0).pack(c.mav)
+        sock.sendto(good[: len(good) // 2], addr)  # truncated
+        flipped = bytearray(good)
+        flipped[6] ^= 0xFF
+        sock.sendto(bytes(flipped), addr)  # bad CRC
+        c.mav.command_long_send(42, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0)  # foreign
+        for _ in range(20):
+            c.mav.set_position_target_local_ned_send(
+                0, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, ACCEL_ONLY, 0, 0, 0, 0, 0, 0, float("nan"), 0, float("inf"), 0, 0
+            )
+            c.mav.set_position_target_local_ned_send(
+                0, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, ACCEL_ONLY, 0, 0, 0, 0, 0, 0, 1e9, 0, 0, 0, 0
+            )
+        sock.close()
+        hb = wait_for(c, lambda m: is_("HEARTBEAT")(m), 5)
+        hb = wait_for(c, lambda m: is_("HEARTBEAT")(m), 5)
+        assert hb is not None and proc.poll() is None
+        assert hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # the foreign disarm did nothing
+        m = wait_for(c, is_("LOCAL_POSITION_NED"), 5)
+        assert abs(m.vx) < 0.05  # the NaN and absurd setpoints were rejected
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=10)
+        assert proc.returncode == 0 and "stopped" in out
+        counts = out.split("stopped at")[1]
+        assert "'bad_packets'" in counts and "'rejected_setpoints': 40" in counts
+
+
+def test_bad_options_give_a_clear_error(tmp_path):
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO
+
+    cfg = tmp_path / "sitl.yaml"
+    cfg.write_text("speedup: 2\nshipp: paper\n")
+    r = subprocess.run(
+        [sys.executable, "sitl/vsqp_sitl.py", "--config", str(cfg)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert r.returncode == 2 and "shipp" in r.stderr
+    r = subprocess.run(
+        [sys.executable, "sitl/vsqp_sitl.py", "--physics-hz", "95"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert r.returncode == 2 and "multiple of the 10 Hz" in r.stderr
+    assert os.path.exists(REPO / "sitl" / "vsqp_sitl.py")
