@@ -89,6 +89,13 @@ def test_extensions_default_off_and_apply():
     assert reward(cfg, timeout=True) == pytest.approx(reward(CFG) - 5.0 - 0.01)
 
 
+def test_linear_touchdown_penalties():
+    cfg = RewardConfig(combination="R1", k1=2.0, k2=1.0, k_vdz_lin=10.0, k_vrel_lin=4.0, k_dxy_lin=2.0)
+    flight = reward(cfg)
+    # |v_dz| = 0.3, |v_rel_z| = 0.5, d_xy = 3
+    assert reward(cfg, touchdown=True, landed=True) == pytest.approx(flight - 10 * 0.3 - 4 * 0.5 - 2 * 3.0)
+
+
 def test_batched_reward_applies_collision_only_where_touched():
     old = np.repeat(OLD, 3, axis=1)
     new = np.repeat(NEW, 3, axis=1)

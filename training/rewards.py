@@ -27,7 +27,12 @@ Two readings of the paper made explicit:
 Extensions beyond the paper, all zero by default (so the paper's rewards are exact):
 ``landing_bonus`` on a successful landing, ``crash_penalty`` on a crash,
 ``out_of_bounds_penalty``, ``timeout_penalty`` when the step limit ends an episode,
-and ``time_penalty`` per step. FINDINGS.md explains why the
+``time_penalty`` per step, and linear touchdown penalties ``k_vdz_lin |v_dz|``,
+``k_vrel_lin |v_rel_z|`` and ``k_dxy_lin d_xy``: unlike the quadratic R_c terms they keep
+a gradient near zero speed without making a hard landing so costly that not landing
+at all looks better (the hover trap). ``soft_bonus`` rewards a landing at near-zero
+vertical speed; ``near_deck_k`` is a dense penalty on the vehicle's vertical speed
+that grows near the deck (slow down close to it, move freely far from it). FINDINGS.md explains why the
 paper's reward alone falls into a hover trap.
 """
 
@@ -67,6 +72,13 @@ class RewardConfig:
     out_of_bounds_penalty: float = 0.0
     timeout_penalty: float = 0.0
     time_penalty: float = 0.0
+    k_vdz_lin: float = 0.0  # touchdown: linear penalty on |v_dz| (vehicle vertical speed)
+    k_vrel_lin: float = 0.0  # touchdown: linear penalty on |v_rel_z| (impact speed)
+    k_dxy_lin: float = 0.0  # touchdown: linear penalty on the offset from the pad centre
+    soft_bonus: float = 0.0  # touchdown: extra bonus soft_bonus * exp(-(v_dz / soft_scale)^2) if landed
+    soft_scale_m_s: float = 0.1
+    near_deck_k: float = 0.0  # every step: -near_deck_k |v_d,z| exp(-h / near_deck_height_m)
+    near_deck_height_m: float = 1.0
 
     def __post_init__(self) -> None:
         if self.combination not in COMBINATIONS:
@@ -148,6 +160,8 @@ def step_reward(
     """
     terms = cfg.terms
     reward = r_p(cfg, old_dist, new_dist)
+    if cfg.near_deck_k:
+        reward -= cfg.near_deck_k * np.abs(vehicle_vel_d) * np.exp(-np.maximum(height_m, 0.0) / cfg.near_deck_height_m)
     if "R_v" in terms:
         reward += r_v(cfg, old_dist, new_dist, height_m)
     hit = np.flatnonzero(touchdown)
@@ -156,6 +170,15 @@ def step_reward(
             reward[hit] -= r_c1(cfg, rel_vel[hit])
         if "R_c2" in terms:
             reward[hit] -= r_c2(cfg, vehicle_vel_d[hit], pad_vel_d[hit])
+        if cfg.k_vdz_lin:
+            reward[hit] -= cfg.k_vdz_lin * np.abs(vehicle_vel_d[hit])
+        if cfg.k_vrel_lin:
+            reward[hit] -= cfg.k_vrel_lin * np.abs(rel_vel[hit, D])
+        if cfg.k_dxy_lin:
+            reward[hit] -= cfg.k_dxy_lin * new_dist[POS_H, hit]
+        if cfg.soft_bonus:
+            soft = cfg.soft_bonus * np.exp(-((vehicle_vel_d[hit] / cfg.soft_scale_m_s) ** 2))
+            reward[hit] += soft * landed[hit]
     if cfg.landing_bonus:
         reward += cfg.landing_bonus * landed
     if cfg.crash_penalty:

@@ -131,6 +131,18 @@ def load_train_config(path: str | Path) -> TrainConfig:
     return train_config(data, str(path))
 
 
+def normalisation_stats(model_zip: Path) -> Path:
+    """The VecNormalize file saved beside a model: ``model_vecnormalize_N_steps.pkl`` for
+    a checkpoint ``model_N_steps.zip``, ``vecnormalize.pkl`` for a final ``model.zip``."""
+    if model_zip.name == "model.zip":
+        stats = model_zip.with_name("vecnormalize.pkl")
+    else:
+        stats = model_zip.with_name(model_zip.name.replace("model_", "model_vecnormalize_", 1).replace(".zip", ".pkl"))
+    if not model_zip.exists() or not stats.exists():
+        raise ConfigError(f"{model_zip}: cannot resume, need the model and its normalisation {stats.name}")
+    return stats
+
+
 def _linear(start: float, end: float):
     return lambda progress_remaining: end + (start - end) * progress_remaining
 
@@ -195,8 +207,7 @@ def run(
     venv = make_vec_env(ppo.n_envs, **asdict(cfg.env))
     venv.seed(cfg.run.seed)
     if resume is not None:
-        stats = resume.with_name(resume.name.replace("model", "vecnormalize").replace(".zip", ".pkl"))
-        vec = VecNormalize.load(str(stats), venv) if stats.exists() else venv
+        vec = VecNormalize.load(str(normalisation_stats(resume)), venv)
         model = PPO.load(str(resume), env=vec, device="cpu")
     else:
         vec = VecNormalize(
@@ -292,6 +303,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vsqp-train: {exc}", file=sys.stderr)
         return 2
     out = args.out or Path("runs") / args.config.stem
+    if args.resume is not None:
+        try:
+            normalisation_stats(args.resume)
+        except ConfigError as exc:
+            print(f"vsqp-train: {exc}", file=sys.stderr)
+            return 2
     command = shlex.join(["vsqp-train", *(argv if argv is not None else sys.argv[1:])])
     run(cfg, out, resume=args.resume, progress_bar=not args.no_progress, command=command)
     return 0

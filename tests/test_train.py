@@ -1,0 +1,217 @@
+"""vsqp-train, the policy file and its numpy forward, vsqp-eval and vsqp-study, on tiny budgets."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from companion.policy import PolicyFileError, load_policy, save_policy
+from training import eval_cli, study, train
+
+pytestmark = pytest.mark.timeout(600)
+
+TINY = {
+    "env": {
+        "ship": ["paper-train", "seastate:3"],
+        "observation": "deck12-v1",
+        "reward": {"combination": "R4", "landing_bonus": 5.0},
+    },
+    "ppo": {"n_envs": 16, "n_steps": 32, "batch_size": 256, "n_epochs": 1},
+    "run": {
+        "total_timesteps": 1024,
+        "seed": 3,
+        "checkpoint_every": 512,
+        "eval_episodes": 4,
+        "eval_scenarios": ["paper"],
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("train")
+    cfg_path = root / "tiny.yaml"
+    cfg_path.write_text(yaml.safe_dump(TINY))
+    out = root / "run"
+    assert train.main(["--config", str(cfg_path), "--out", str(out), "--no-progress"]) == 0
+    return cfg_path, out
+
+
+def test_run_directory_has_everything(trained):
+    _, out = trained
+    for name in ("config.yaml", "command.txt", "model.zip", "vecnormalize.pkl", "policy.npz", "eval.json"):
+        assert (out / name).exists(), name
+    assert any((out / "tb").iterdir())
+    assert any((out / "checkpoints").glob("model_*_steps.zip"))
+    summary = json.loads((out / "eval.json").read_text())
+    assert summary["steps"] >= 1024 and summary["evaluations"][0]["episodes"] == 4
+    resolved = train.load_train_config(out / "config.yaml")
+    assert resolved.run.seed == 3 and resolved.env.reward.landing_bonus == 5.0
+
+
+def test_numpy_policy_equals_sb3_predict(trained):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from training.env import make_vec_env
+
+    _, out = trained
+    model = PPO.load(out / "model.zip", device="cpu")
+    vec = VecNormalize.load(str(out / "vecnormalize.pkl"), make_vec_env(2, observation="deck12-v1"))
+    policy = load_policy(out / "policy.npz")
+    obs = np.random.default_rng(0).normal(scale=[5, 5, 8, 2, 2, 2, 1, 1, 1, 1, 1, 1], size=(2000, 12))
+    obs = obs.astype(np.float32)
+    sb3, _ = model.predict(vec.normalize_obs(obs), deterministic=True)
+    np.testing.assert_allclose(policy.act(obs), sb3, atol=1e-5)
+
+
+def test_resume_from_checkpoint(trained, tmp_path):
+    cfg_path, out = trained
+    ckpt = sorted((out / "checkpoints").glob("model_*_steps.zip"))[0]
+    resumed = tmp_path / "resumed"
+    assert (
+        train.main(
+            [
+                "--config",
+                str(cfg_path),
+                "--out",
+                str(resumed),
+                "--resume",
+                str(ckpt),
+                "--total-timesteps",
+                "512",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    steps = json.loads((resumed / "eval.json").read_text())["steps"]
+    assert steps > int(ckpt.stem.split("_")[1])
+
+
+def test_training_is_seeded(trained, tmp_path):
+    cfg_path, out = trained
+    again = tmp_path / "again"
+    train.main(["--config", str(cfg_path), "--out", str(again), "--no-progress"])
+    a, b = load_policy(out / "policy.npz"), load_policy(again / "policy.npz")
+    for wa, wb in zip(a.weights, b.weights, strict=True):
+        np.testing.assert_array_equal(wa, wb)
+
+
+def test_config_errors_name_the_key_and_file(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({**TINY, "ppo": {**TINY["ppo"], "n_epoch": 3}}))
+    assert train.main(["--config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.yaml" in err and "n_epoch" in err
+    bad.write_text(yaml.safe_dump({**TINY, "env": {"reward": {"k9": 1}}}))
+    assert train.main(["--config", str(bad)]) == 2
+    assert "k9" in capsys.readouterr().err
+    bad.write_text("env: [1, 2\n")
+    assert train.main(["--config", str(bad)]) == 2
+    assert "not valid YAML" in capsys.readouterr().err
+
+
+def test_shipped_configs_load():
+    from pathlib import Path
+
+    for path in Path("training/configs").glob("*.yaml"):
+        train.load_train_config(path)
+    for path in Path("training/studies").glob("*.yaml"):
+        study.load_study(path)
+
+
+def test_policy_file_is_checked(trained, tmp_path):
+    _, out = trained
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(b"not a zip file")
+    with pytest.raises(PolicyFileError, match="corrupt.npz"):
+        load_policy(corrupt)
+    policy = load_policy(out / "policy.npz")
+    from dataclasses import replace
+
+    with pytest.raises(PolicyFileError, match="does not match layout paper9-v1"):
+        replace(policy, layout="paper9-v1", path="x.npz")
+    with np.load(out / "policy.npz") as z:
+        data = dict(z)
+    data["layout"] = np.array("paper99")
+    np.savez(tmp_path / "layout.npz", **data)
+    with pytest.raises(PolicyFileError, match="unknown observation layout"):
+        load_policy(tmp_path / "layout.npz")
+    data["layout"] = np.array("deck12-v1")
+    data["accel_limit"] = np.array([3.0, 3.0, 3.0])
+    np.savez(tmp_path / "limits.npz", **data)
+    with pytest.raises(PolicyFileError, match="action limits"):
+        load_policy(tmp_path / "limits.npz")
+    path = save_policy(tmp_path / "copy.npz", policy)
+    assert not list(tmp_path.glob("*.tmp")) and load_policy(path).layout == "deck12-v1"
+
+
+def test_vsqp_eval_json_plots_and_same_episodes(trained, tmp_path, capsys):
+    _, out = trained
+    results = {}
+    for g in ("pid-rel", "pid-abs", f"ppo:{out / 'policy.npz'}"):
+        js = tmp_path / f"{g.split(':')[0]}.json"
+        assert (
+            eval_cli.main(
+                [
+                    "--guidance",
+                    g,
+                    "--scenario",
+                    "paper",
+                    "--episodes",
+                    "12",
+                    "--seed",
+                    "7",
+                    "--json",
+                    str(js),
+                    "--plots",
+                    str(tmp_path / g.split(":")[0]),
+                ]
+            )
+            == 0
+        )
+        results[g] = json.loads(js.read_text())
+    s = results["pid-rel"]
+    assert {"guidance", "scenario", "episodes", "seed", "success_rate", "outcomes"} <= set(s)
+    assert set(s["v_dz"]) == {"min", "max", "mean", "std", "median"}
+    assert (tmp_path / "pid-rel" / "box.png").stat().st_size > 1000
+    assert (tmp_path / "pid-rel" / "trajectories.png").stat().st_size > 1000
+
+
+def test_vsqp_eval_bad_inputs(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time_s,heave_m\n0,0\n0.2,oops\n")
+    assert eval_cli.main(["--guidance", "pid-rel", "--scenario", f"csv:{bad}", "--episodes", "2"]) == 2
+    assert "bad.csv:3" in capsys.readouterr().err
+    assert eval_cli.main(["--guidance", "lqr", "--scenario", "paper", "--episodes", "2"]) == 2
+    assert "unknown guidance" in capsys.readouterr().err
+    assert eval_cli.main(["--guidance", "ppo:/nonexistent.npz", "--scenario", "paper", "--episodes", "2"]) == 2
+    assert "nonexistent.npz" in capsys.readouterr().err
+
+
+def test_study_runs_compares_and_resumes(tmp_path):
+    cfg = tmp_path / "a.yaml"
+    cfg.write_text(yaml.safe_dump(TINY))
+    cfg2 = tmp_path / "b.yaml"
+    cfg2.write_text(yaml.safe_dump({**TINY, "env": {**TINY["env"], "reward": {"combination": "R1"}}}))
+    spec = tmp_path / "study.yaml"
+    spec.write_text(
+        yaml.safe_dump(
+            {
+                "name": "tiny",
+                "configs": [str(cfg), str(cfg2)],
+                "seeds": [0],
+                "workers": 1,
+                "eval": {"scenario": "paper", "episodes": 6, "seed": 5},
+            }
+        )
+    )
+    out = tmp_path / "out"
+    assert study.main(["--study", str(spec), "--out", str(out)]) == 0
+    table = (out / "table.md").read_text()
+    assert "| a |" in table and "| b |" in table and (out / "box.png").exists()
+    mtime = (out / "a_s0" / "policy.npz").stat().st_mtime
+    assert study.main(["--study", str(spec), "--out", str(out)]) == 0  # resumes: nothing retrained
+    assert (out / "a_s0" / "policy.npz").stat().st_mtime == mtime

@@ -1,0 +1,27 @@
+# Reward R1 of Table 1 with k = 1 (the paper's study setting).
+# Paper section 6: the reward-combination study (Fig. 5).
+env:
+  ship:
+  - paper-train
+  observation: paper9-v1
+  reward:
+    combination: R1
+    k1: 1.0
+    k2: 2.0
+    k3: 1.0
+    k4: 1.0
+    k5: 1.0
+    k6: 1.0
+    h_t_m: 10.0
+ppo:
+  n_envs: 256
+  n_steps: 64
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.99
+run:
+  total_timesteps: 3000000
+  seed: 0
+  eval_episodes: 200
+  eval_scenarios:
+  - paper

@@ -1,0 +1,85 @@
+"""`vsqp-eval`: fly a guidance law on seeded landing episodes; the DESIGN.md summary JSON.
+
+    vsqp-eval --guidance ppo|ppo:PATH|pid-rel|pid-abs --scenario paper|spectral:HS,TP|csv:FILE
+              --episodes N --seed K --json OUT [--plots DIR] [--env-config YAML]
+
+Every guidance law meets the very same episodes for the same scenario and seed. With
+``--plots`` it also writes the box plots (v_dz, d_xy, ttc) and the height-over-time
+trajectories of the first episodes. Errors (bad scenario, malformed CSV, unusable
+policy file) are one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import yaml
+
+from companion.policy import PolicyFileError
+from sitl.ship import RecordFormatError
+from training.env import env_config
+from training.evaluate import format_summary, run_episodes, scenario_config, summarise
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    tmp.replace(path)
+
+
+def run(
+    guidance: str,
+    scenario: str,
+    episodes: int,
+    seed: int,
+    json_path: Path | None,
+    plots: Path | None = None,
+    env_overrides: dict | None = None,
+) -> dict:
+    from training.plots import box_plots, trajectory_plot
+
+    cfg = scenario_config(scenario, env_config(env_overrides or {}))
+    infos, traj = run_episodes(guidance, cfg, episodes, seed, record_trajectories=plots is not None)
+    summary = summarise(infos, guidance=guidance, scenario=scenario, seed=seed)
+    if json_path is not None:
+        write_json_atomic(json_path, summary)
+    if plots is not None:
+        label = guidance.split(":")[0] if guidance.startswith("ppo:") else guidance
+        box_plots({label: infos}, plots / "box.png", title=f"{guidance} on {scenario}")
+        trajectory_plot(traj, infos, plots / "trajectories.png", title=f"{guidance} on {scenario}")
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="vsqp-eval", description=__doc__.splitlines()[0])
+    p.add_argument("--guidance", required=True, help="ppo, ppo:PATH, pid-rel or pid-abs")
+    p.add_argument("--scenario", required=True, help="paper, spectral:HS,TP, seastate:N or csv:FILE")
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", type=Path, help="write the summary here")
+    p.add_argument("--plots", type=Path, help="folder for box plots and trajectories")
+    p.add_argument("--env-config", type=Path, help="YAML of env settings (the env block of a training config)")
+    args = p.parse_args(argv)
+    if args.episodes < 1:
+        print("vsqp-eval: --episodes must be at least 1", file=sys.stderr)
+        return 2
+    try:
+        overrides = {}
+        if args.env_config is not None:
+            data = yaml.safe_load(args.env_config.read_text()) or {}
+            overrides = data.get("env", data) if isinstance(data, dict) else {}
+            overrides.pop("ship", None)
+        summary = run(args.guidance, args.scenario, args.episodes, args.seed, args.json, args.plots, overrides)
+    except (RecordFormatError, PolicyFileError, ValueError, OSError, yaml.YAMLError) as exc:
+        print(f"vsqp-eval: {exc}", file=sys.stderr)
+        return 2
+    print(format_summary(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
