@@ -118,6 +118,10 @@ class EnvConfig:
     area_half_width_m: float = 10.0
     max_height_m: float = 25.0
     freeboard_m: float = 1.5
+    model_gain_spread: float = 0.0
+    """Domain randomisation: per-episode gain of the vehicle response, U(1 - s, 1 + s)."""
+    model_lag_max_s: float = 0.0
+    """Domain randomisation: per-episode extra first-order lag on the command, U(0, max) s."""
 
     def __post_init__(self) -> None:
         get_layout(self.observation)
@@ -195,6 +199,9 @@ class LandingCore:
         self.steps = np.zeros(self.n, dtype=np.int64)
         self.returns = np.zeros(self.n)
         self.dist = np.zeros((4, self.n))  # training.rewards.distances of the last step
+        self.gain = np.ones(self.n)  # per-episode vehicle-model perturbations
+        self.lag_alpha = np.ones(self.n)  # first-order lag factor dt / (tau + dt); 1 = no lag
+        self.command = np.zeros((self.n, 3))  # the lagged command
         self.obs = np.zeros((self.n, self.layout.size), dtype=np.float32)
         # Pad kinematics at the slots' current times (for guidance laws and logging).
         self.pad = PadState(np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros((self.n, 3)))
@@ -218,13 +225,18 @@ class LandingCore:
         if index.size == 0:
             return
         cfg = self.cfg
-        # One draw per episode: the ship's uniforms, then 9 for the vehicle's start.
+        # One draw per episode: the ship's uniforms, 9 for the vehicle's start, 2 for the
+        # model perturbations (drawn whether used or not, so seeds mean the same motion).
         n_ship = self.ship.n_uniforms
-        draws = np.array([self.rngs[i].random(n_ship + 9) for i in index])
+        draws = np.array([self.rngs[i].random(n_ship + 11) for i in index])
         pad = self.ship.reset(index, draws[:, :n_ship] if ship_uniforms is None else ship_uniforms)
         for mine, new in zip(self.pad, pad, strict=True):
             mine[index] = new
-        u = 2.0 * draws[:, n_ship:] - 1.0
+        u = 2.0 * draws[:, n_ship : n_ship + 9] - 1.0
+        self.gain[index] = 1.0 + cfg.model_gain_spread * (2.0 * draws[:, n_ship + 9] - 1.0)
+        tau = cfg.model_lag_max_s * draws[:, n_ship + 10]
+        self.lag_alpha[index] = cfg.dt_s / (tau + cfg.dt_s)
+        self.command[index] = 0.0
         start = np.array([0.0, 0.0, -cfg.start_height_m])
         pos = pad.pos_ned_m + start + cfg.start_pos_spread_m * u[:, 0:3]
         vel = cfg.start_vel_spread_m_s * u[:, 3:6]
@@ -242,8 +254,12 @@ class LandingCore:
         """Advance every slot by one guidance step; returns the per-slot step result."""
         cfg = self.cfg
         accel_des = action_to_accel(np.reshape(action, (self.n, ACTION_DIM)))
+        if cfg.model_lag_max_s > 0:
+            self.command += self.lag_alpha[:, None] * (accel_des - self.command)
+            accel_des = self.command
+        gain = self.gain if cfg.model_gain_spread > 0 else None
         for _ in range(cfg.physics_substeps):
-            self.vehicle.step(accel_des)
+            self.vehicle.step(accel_des, input_gain=gain)
         pad = self.pad = self.ship.advance(cfg.dt_s)
         self.t_s += cfg.dt_s
         self.steps += 1

@@ -79,6 +79,7 @@ class RewardConfig:
     soft_scale_m_s: float = 0.1
     near_deck_k: float = 0.0  # every step: -near_deck_k |v_d,z| exp(-h / near_deck_height_m)
     near_deck_height_m: float = 1.0
+    near_deck_rel_k: float = 0.0  # every step: -near_deck_rel_k |v_rel_z| exp(-h / near_deck_height_m)
 
     def __post_init__(self) -> None:
         if self.combination not in COMBINATIONS:
@@ -160,8 +161,9 @@ def step_reward(
     """
     terms = cfg.terms
     reward = r_p(cfg, old_dist, new_dist)
-    if cfg.near_deck_k:
-        reward -= cfg.near_deck_k * np.abs(vehicle_vel_d) * np.exp(-np.maximum(height_m, 0.0) / cfg.near_deck_height_m)
+    if cfg.near_deck_k or cfg.near_deck_rel_k:
+        near = np.exp(-np.maximum(height_m, 0.0) / cfg.near_deck_height_m)
+        reward -= (cfg.near_deck_k * np.abs(vehicle_vel_d) + cfg.near_deck_rel_k * new_dist[VEL_V]) * near
     if "R_v" in terms:
         reward += r_v(cfg, old_dist, new_dist, height_m)
     hit = np.flatnonzero(touchdown)

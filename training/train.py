@@ -71,14 +71,24 @@ class PPOConfig:
 
 
 @dataclass(frozen=True)
+class Stage:
+    """A curriculum stage: train ``timesteps`` more steps with these reward settings
+    (keys of RewardConfig) replacing the env's reward; stages run in order."""
+
+    timesteps: int
+    reward: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class RunConfig:
-    total_timesteps: int = 5_000_000
+    total_timesteps: int = 5_000_000  # of the first stage (all of it without stages)
     seed: int = 0
     torch_threads: int = 1
     checkpoint_every: int = 1_000_000  # env steps between checkpoints (0: none)
     eval_episodes: int = 200
     eval_scenarios: tuple[str, ...] = ("paper",)
     eval_seed: int = 1_000_000  # evaluation episodes never share seeds with training
+    stages: tuple[Stage, ...] = ()  # curriculum after the first stage (see Stage)
 
 
 @dataclass(frozen=True)
@@ -111,6 +121,11 @@ def train_config(data: dict[str, Any] | None, name: str = "<config>") -> TrainCo
     for key, cls in (("ppo", PPOConfig), ("run", RunConfig)):
         try:
             blocks[key] = dacite.from_dict(cls, data.get(key) or {}, config=_DACITE)
+            if key == "run":
+                from training.rewards import RewardConfig
+
+                for stage in blocks[key].stages:
+                    RewardConfig(**{**asdict(env.reward), **stage.reward})  # unknown keys fail here
         except dacite.UnexpectedDataError as exc:
             raise ConfigError(f"{name}: {key}: unknown key(s): {', '.join(sorted(exc.keys))}") from None
         except (dacite.DaciteError, ValueError, TypeError) as exc:

@@ -1,0 +1,391 @@
+"""The companion's brain: MAVLink messages and a clock in, setpoints and commands out.
+
+Event-driven (STYLE.md habit 7): ``on_message(msg, mono_s)`` for every decoded MAVLink
+message, ``tick(mono_s)`` at the guidance rate. Everything it wants to send goes to an
+:class:`Outbox`; the I/O layer (``companion.link``) implements it with pymavlink, tests
+with a list. No sockets, no sleeping, no wall clock inside.
+
+The loop at each tick, in vehicle time: estimate vehicle and pad, ask the supervisor,
+then per phase either command a hold, the approach, the guidance law's acceleration, or
+nothing. Acceleration-only SET_POSITION_TARGET_LOCAL_NED (type mask built from named
+bits) go out only while the vehicle is GUIDED and armed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from pymavlink import mavutil
+
+from companion.estimator import ShipEstimator, VehicleClock, VehicleEstimator
+from companion.guidance import GuidanceLaw, Kinematics, PidRel
+from companion.observation import ACCEL_LIMIT_NED_M_S2
+from companion.supervisor import Limits, Phase, Supervisor, Verdict
+
+mavlink = mavutil.mavlink
+GUIDED = 4
+COPTER_MODES = {name: number for number, name in mavutil.mode_mapping_acm.items()}
+# Streams the companion needs and the rates it asks for (Hz).
+STREAMS_HZ = {
+    "LOCAL_POSITION_NED": 20.0,
+    "HIGHRES_IMU": 20.0,
+    "ATTITUDE": 20.0,
+    "EXTENDED_SYS_STATE": 5.0,
+    "HEARTBEAT": 1.0,
+}
+STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in STREAMS_HZ}
+
+
+class Outbox(Protocol):
+    def setpoint(self, accel_ned_m_s2: np.ndarray, time_boot_ms: int) -> None: ...
+    def command(self, command: int, *params: float) -> None: ...
+    def set_mode(self, custom_mode: int) -> None: ...
+    def status(self, severity: int, text: str) -> None: ...
+
+
+@dataclass(frozen=True)
+class CompanionConfig:
+    guidance: str = "ppo"
+    vehicle_sysid: int = 1
+    ship_sysid: int = 17
+    rate_hz: float = 10.0
+    takeoff: bool = False
+    approach_height_m: float = 10.0
+    approach_settle_s: float = 2.0
+    handback_mode: str = "LOITER"
+    gate_timeout_s: float = 30.0
+    limits: Limits = field(default_factory=Limits)
+
+
+@dataclass
+class Touchdown:
+    t_s: float
+    v_dz: float
+    v_rel_z: float
+    d_xy: float
+    ttc: float
+
+
+class Companion:
+    """One landing, from the start-up gates to the summary."""
+
+    def __init__(self, cfg: CompanionConfig, law: GuidanceLaw, out: Outbox, log=None):
+        self.cfg = cfg
+        self.law = law
+        self.out = out
+        self.log = log or (lambda text: None)
+        self.clock = VehicleClock()
+        self.vehicle = VehicleEstimator()
+        self.ship = ShipEstimator()
+        self.supervisor = Supervisor(cfg.limits)
+        self.hold_law = PidRel(1, descent_max_m_s=0.0)  # holds height and centres over the pad
+        self.mode: int | None = None
+        self.armed = False
+        self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
+        self.seen: dict[str, float] = {}  # message kind -> vehicle time last seen
+        self.counts: dict[str, int] = {"foreign": 0, "rejected": 0, "setpoints": 0}
+        self.speedup_known = False
+        self.touchdown: Touchdown | None = None
+        self.outcome: str | None = None
+        self.reason = ""
+        self.guidance_start_s: float | None = None
+        self.approach_ok_since_s: float | None = None
+        self.last_height_m = math.inf
+        self.last_sample: dict[str, float] | None = None
+        self.gates_since_mono: float | None = None
+        self.commanding = False
+        self.status_line = ""
+
+    # --- messages -------------------------------------------------------------------
+
+    def on_message(self, msg: Any, mono_s: float) -> None:
+        mtype = msg.get_type()
+        sysid = msg.get_srcSystem()
+        if sysid == self.cfg.vehicle_sysid:
+            self._on_vehicle(mtype, msg, mono_s)
+        elif sysid == self.cfg.ship_sysid:
+            self._on_ship(mtype, msg, mono_s)
+        else:
+            self.counts["foreign"] += 1
+
+    def _on_vehicle(self, mtype: str, msg: Any, mono_s: float) -> None:
+        tb = getattr(msg, "time_boot_ms", None)
+        if tb is not None:
+            self.clock.sync(tb / 1000.0, mono_s)
+        now = self.clock.now(mono_s)
+        if mtype == "HEARTBEAT":
+            if msg.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER or msg.get_srcComponent() != 1:
+                return  # another companion or a camera on the same system
+            self.mode = msg.custom_mode
+            self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.seen["heartbeat"] = now if math.isfinite(now) else 0.0
+        elif mtype == "LOCAL_POSITION_NED":
+            if self.vehicle.on_local_position(
+                msg.time_boot_ms / 1000.0, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
+            ):
+                self.seen["LOCAL_POSITION_NED"] = now
+                self._track_contact(now)
+            else:
+                self.counts["rejected"] += 1
+        elif mtype == "ATTITUDE":
+            if self.vehicle.on_attitude(msg.roll, msg.pitch, msg.yaw):
+                self.seen["ATTITUDE"] = now
+        elif mtype == "HIGHRES_IMU":
+            if self.vehicle.on_specific_force(now, (msg.xacc, msg.yacc, msg.zacc)):
+                self.seen["HIGHRES_IMU"] = now
+            else:
+                self.counts["rejected"] += 1
+        elif mtype == "EXTENDED_SYS_STATE":
+            self.landed_state = msg.landed_state
+            self.seen["EXTENDED_SYS_STATE"] = now
+        elif mtype in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
+            lat, lon, alt = msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
+            if mtype == "GPS_GLOBAL_ORIGIN" or self.ship.origin is None:
+                if self.ship.set_origin(lat, lon, alt):
+                    self.seen["origin"] = now
+        elif mtype == "PARAM_VALUE" and msg.param_id == "SIM_SPEEDUP":
+            if math.isfinite(msg.param_value) and 0.1 <= msg.param_value <= 1000:
+                self.clock.speedup = float(msg.param_value)
+                self.speedup_known = True
+        elif mtype == "STATUSTEXT":
+            self.log(f"vehicle: {msg.text}")
+
+    def _on_ship(self, mtype: str, msg: Any, mono_s: float) -> None:
+        now = self.clock.now(mono_s)
+        if not math.isfinite(now):
+            return  # no vehicle clock yet
+        if mtype == "HEARTBEAT":
+            if msg.type == mavlink.MAV_TYPE_SURFACE_BOAT:
+                self.seen["ship_heartbeat"] = now
+        elif mtype == "GLOBAL_POSITION_INT":
+            ok = self.ship.on_global_position(
+                now, msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
+            )
+            if ok:
+                self.seen["ship_position"] = now
+            else:
+                self.counts["rejected"] += 1
+
+    # --- state ----------------------------------------------------------------------
+
+    def kinematics(self, now_s: float) -> Kinematics | None:
+        pad = self.ship.state(now_s)
+        if pad is None or not math.isfinite(self.vehicle.pos_t_s):
+            return None
+        v = self.vehicle.state(now_s)
+        return Kinematics(
+            v.pos_ned_m[None],
+            v.vel_ned_m_s[None],
+            v.acc_ned_m_s2[None],
+            pad.pos_ned_m[None],
+            pad.vel_ned_m_s[None],
+            pad.acc_ned_m_s2[None],
+        )
+
+    def _track_contact(self, now_s: float) -> None:
+        """Touchdown from the estimates: the first state at or below the pad; the impact
+        is taken from the last state above it (the one the vehicle hit the deck with)."""
+        if self.supervisor.phase != Phase.LANDING:
+            return
+        pad = self.ship.state(now_s)
+        if pad is None:
+            return
+        rel = self.vehicle.pos - pad.pos_ned_m
+        height = -rel[2]
+        sample = {
+            "t": now_s,
+            "v_dz": abs(self.vehicle.vel[2]),
+            "v_rel_z": abs(self.vehicle.vel[2] - pad.vel_ned_m_s[2]),
+            "d_xy": math.hypot(rel[0], rel[1]),
+        }
+        on_ground = self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+        if (height <= 0.0 or on_ground) and self.touchdown is None:
+            s = self.last_sample or sample
+            start = self.guidance_start_s if self.guidance_start_s is not None else s["t"]
+            self.touchdown = Touchdown(s["t"], s["v_dz"], s["v_rel_z"], s["d_xy"], s["t"] - start)
+        self.last_sample = sample
+        self.last_height_m = height
+
+    def guided_armed(self) -> bool:
+        return self.mode == GUIDED and self.armed
+
+    # --- gates ----------------------------------------------------------------------
+
+    GATES = ("heartbeat", "ship_heartbeat", "ship_position", "origin", "LOCAL_POSITION_NED", "ATTITUDE", "HIGHRES_IMU")
+
+    def missing_gates(self, now_s: float) -> list[str]:
+        fresh = 2.0  # a gate counts if its message came within the last 2 s of vehicle time
+        return [
+            g
+            for g in self.GATES
+            if not (now_s - self.seen.get(g, -math.inf) <= fresh or g == "origin" and g in self.seen)
+        ]
+
+    # --- the tick -------------------------------------------------------------------
+
+    def tick(self, mono_s: float) -> None:
+        now = self.clock.now(mono_s)
+        phase = self.supervisor.phase
+        if phase in (Phase.DONE, Phase.ABORTED):
+            return
+        if phase == Phase.GATES:
+            if self.gates_since_mono is None:
+                self.gates_since_mono = mono_s
+            missing = self.missing_gates(now) if math.isfinite(now) else list(self.GATES)
+            if not missing:
+                self._gates_passed(now)
+            elif mono_s - self.gates_since_mono > self.cfg.gate_timeout_s:
+                self._finish("aborted", f"start-up gate timed out: waiting for {', '.join(missing)}")
+            return
+        if phase == Phase.TOUCHDOWN:
+            self._finish("landed" if self._soft() else "crashed", "touchdown")
+            return
+        k = self.kinematics(now)
+        rel = None if k is None else (k.vehicle_pos_ned_m - k.pad_pos_ned_m)[0]
+        finite = k is not None and all(np.all(np.isfinite(x)) for x in k)
+        check = self.supervisor.check(
+            now,
+            self.vehicle.age_s(now),
+            self.ship.age_s(now),
+            self.guided_armed() or phase == Phase.TAKEOFF,
+            rel if finite else None,
+            finite,
+        )
+        if check.verdict == Verdict.MODE_LOST:
+            self.commanding = False
+            self._finish("aborted", f"{check.reason}: stopped commanding")
+            return
+        if check.verdict == Verdict.ABORT:
+            self._abort(now, check.reason)
+            return
+        if check.verdict == Verdict.HOLD:
+            self._say(mavlink.MAV_SEVERITY_WARNING, f"Hold: {check.reason}")
+            pad_acc = np.zeros(3) if k is None else k.pad_accel_ned_m_s2[0]
+            self._send(pad_acc, now)
+            return
+        assert k is not None
+        if phase == Phase.TAKEOFF:
+            self._takeoff_tick(now, k)
+        elif phase == Phase.APPROACH:
+            self._approach_tick(now, k, rel)
+        elif phase == Phase.LANDING:
+            if self.touchdown is not None:
+                self._touchdown(now)
+                return
+            accel = self.law.accel(k, 1.0 / self.cfg.rate_hz)[0]
+            if not np.all(np.isfinite(accel)):
+                self._abort(now, "non-finite action")
+                return
+            self._send(accel, now)
+            self.status_line = (
+                f"landing  h {-rel[2]:6.2f} m  v_rel "
+                f"{(k.vehicle_vel_ned_m_s - k.pad_vel_ned_m_s)[0][2]:+5.2f} m/s  "
+                f"d_xy {math.hypot(rel[0], rel[1]):5.2f} m"
+            )
+
+    def _gates_passed(self, now: float) -> None:
+        self._say(mavlink.MAV_SEVERITY_INFO, "Companion: gates passed")
+        if self.cfg.takeoff:
+            self.supervisor.enter(Phase.TAKEOFF, now)
+            self.out.set_mode(GUIDED)
+            self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            self._takeoff_sent = False
+        else:
+            if not self.guided_armed():
+                self._finish("aborted", "vehicle is not GUIDED and armed (use --takeoff from the deck)")
+                return
+            self.supervisor.enter(Phase.APPROACH, now)
+
+    def _takeoff_tick(self, now: float, k: Kinematics) -> None:
+        if not self.guided_armed():
+            self.out.set_mode(GUIDED)
+            self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            return
+        if not getattr(self, "_takeoff_sent", False):
+            self.out.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, self.cfg.approach_height_m)
+            self._takeoff_sent = True
+            self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: takeoff to {self.cfg.approach_height_m:.0f} m")
+            return
+        height = float(k.pad_pos_ned_m[0, 2] - k.vehicle_pos_ned_m[0, 2])
+        if height > self.cfg.approach_height_m - 1.0:
+            self.supervisor.enter(Phase.APPROACH, now)
+
+    def _approach_tick(self, now: float, k: Kinematics, rel: np.ndarray) -> None:
+        target = Kinematics(
+            k.vehicle_pos_ned_m,
+            k.vehicle_vel_ned_m_s,
+            k.vehicle_accel_ned_m_s2,
+            k.pad_pos_ned_m + np.array([[0.0, 0.0, -self.cfg.approach_height_m]]),
+            k.pad_vel_ned_m_s,
+            k.pad_accel_ned_m_s2,
+        )
+        accel = self.hold_law.accel(target, 1.0 / self.cfg.rate_hz)[0]
+        self._send(accel, now)
+        rel_vel = (k.vehicle_vel_ned_m_s - k.pad_vel_ned_m_s)[0]
+        settled = (
+            math.hypot(rel[0], rel[1]) < 1.0
+            and abs(-rel[2] - self.cfg.approach_height_m) < 1.5
+            and np.linalg.norm(rel_vel[:2]) < 0.5
+        )
+        if not settled:
+            self.approach_ok_since_s = None
+        elif self.approach_ok_since_s is None:
+            self.approach_ok_since_s = now
+        elif now - self.approach_ok_since_s >= self.cfg.approach_settle_s:
+            self.supervisor.enter(Phase.LANDING, now)
+            self.guidance_start_s = now
+            self.law.reset(np.array([0]))
+            self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: landing with {self.law.name}")
+
+    def _touchdown(self, now: float) -> None:
+        td = self.touchdown
+        self._send(np.zeros(3), now)  # an acceleration target persists: cancel it first
+        self.supervisor.enter(Phase.TOUCHDOWN, now)
+        self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+        self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: touchdown v_rel_z {td.v_rel_z:.2f} m/s, d_xy {td.d_xy:.2f} m")
+        self.commanding = False
+
+    def _soft(self) -> bool:
+        td = self.touchdown
+        return td is not None and td.v_rel_z <= 0.5 and td.d_xy <= 0.5
+
+    def _abort(self, now: float, reason: str) -> None:
+        self._say(mavlink.MAV_SEVERITY_CRITICAL, f"Abort: {reason}"[:50])
+        if self.guided_armed():
+            self._send(np.array([0.0, 0.0, -1.0]), now)  # climb away from the deck
+        self.out.set_mode(COPTER_MODES[self.cfg.handback_mode])
+        self._finish("aborted", reason)
+
+    def _finish(self, outcome: str, reason: str) -> None:
+        self.outcome = outcome
+        self.reason = reason
+        self.supervisor.enter(Phase.DONE if outcome in ("landed", "crashed") else Phase.ABORTED, math.nan)
+        self.log(f"companion: {outcome}: {reason}")
+
+    def _send(self, accel: np.ndarray, now: float) -> None:
+        if not self.guided_armed():
+            return
+        accel = np.clip(np.asarray(accel, float), -ACCEL_LIMIT_NED_M_S2, ACCEL_LIMIT_NED_M_S2)
+        if not np.all(np.isfinite(accel)):
+            return  # never send a non-finite setpoint
+        self.out.setpoint(accel, int(now * 1000) if math.isfinite(now) else 0)
+        self.counts["setpoints"] += 1
+        self.commanding = True
+
+    def _say(self, severity: int, text: str) -> None:
+        self.out.status(severity, text[:50])
+        self.log(text)
+
+    def summary(self, policy: str = "") -> dict[str, Any]:
+        td = self.touchdown
+        out: dict[str, Any] = {"outcome": self.outcome or "aborted", "reason": self.reason}
+        for key in ("v_dz", "v_rel_z", "d_xy", "ttc"):
+            out[key] = None if td is None or self.outcome == "aborted" else float(getattr(td, key))
+        out["guidance"] = self.cfg.guidance
+        out["policy"] = policy
+        out["safety_events"] = dict(self.supervisor.events)
+        out["messages"] = dict(self.counts, rejected_vehicle=self.vehicle.rejected, rejected_ship=self.ship.rejected)
+        return out

@@ -1,0 +1,173 @@
+"""`vsqp-companion`: land the VSQP on the ship over MAVLink.
+
+    vsqp-companion --connect udp:127.0.0.1:14550 [--guidance ppo|pid-rel|pid-abs] [--policy PATH]
+                   [--vehicle-sysid 1] [--ship-sysid 17] [--rate 10] [--takeoff]
+                   [--signing-key FILE] [--log DIR] [--summary-json FILE] [--config YAML]
+
+It identifies itself (compid 191, MAV_TYPE_ONBOARD_CONTROLLER heartbeat at 1 Hz, sent
+before anything is awaited, so an autopilot forwards the beacon to it), requests its
+streams, waits on the start-up gates, then lands (see ``companion.app``). Guidance and
+watchdogs run in vehicle time (``SIM_SPEEDUP`` read when the vehicle has it). Prints a
+live status line and a summary; ``--summary-json`` writes it (DESIGN.md run summary),
+atomically. Exit status 0 only for ``landed``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import fields, replace
+from pathlib import Path
+
+import dacite
+import yaml
+
+from companion.app import STREAMS_HZ, Companion, CompanionConfig
+from companion.guidance import make_guidance
+from companion.link import LinkError, MavlinkLink, signing_key
+from companion.policy import SHIPPED_POLICY, PolicyFileError, load_policy
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    tmp.replace(path)
+
+
+def load_config(path: Path | None, overrides: dict) -> CompanionConfig:
+    data = {}
+    if path is not None:
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise ValueError(f"{path}: {exc}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: expected a mapping of companion settings")
+    try:
+        cfg = dacite.from_dict(CompanionConfig, data, config=dacite.Config(strict=True))
+    except dacite.UnexpectedDataError as exc:
+        raise ValueError(f"{path}: unknown key(s): {', '.join(sorted(exc.keys))}") from None
+    except (dacite.DaciteError, TypeError) as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    names = {f.name for f in fields(CompanionConfig)}
+    return replace(cfg, **{k: v for k, v in overrides.items() if k in names and v is not None})
+
+
+def run(
+    cfg: CompanionConfig,
+    url: str,
+    policy_path: Path | None,
+    key: bytes | None,
+    log_dir: Path | None,
+    summary_json: Path | None,
+    wall_timeout_s: float = 600.0,
+    quiet: bool = False,
+) -> dict:
+    policy = None
+    if cfg.guidance == "ppo":
+        policy = load_policy(policy_path or SHIPPED_POLICY)
+    law = make_guidance(cfg.guidance, 1, policy=policy)
+    logf = None
+    if log_dir is not None:
+        log_dir.mkdir(parents=True, exist_ok=True)
+        logf = open(log_dir / "companion.log", "a", buffering=1)  # noqa: SIM115
+
+    def log(text: str) -> None:
+        if logf is not None:
+            logf.write(f"{time.time():.3f} {text}\n")
+        if not quiet and not text.startswith("vehicle:"):
+            print(f"\r{text:<78}", flush=True)
+
+    link = MavlinkLink(url, cfg.vehicle_sysid, key=key, tlog=str(log_dir / "flight.tlog") if log_dir else None)
+    comp = Companion(cfg, law, link, log)
+    start = time.monotonic()
+    next_heartbeat_s = -math.inf  # vehicle time (wall time until the clock syncs)
+    next_request_mono = start
+    next_tick_s: float | None = None
+    last_status = 0.0
+    try:
+        link.heartbeat()
+        while comp.outcome is None:
+            mono = time.monotonic()
+            if mono - start > wall_timeout_s:
+                comp._finish("aborted", f"no result after {wall_timeout_s:.0f} s")
+                break
+            for msg in link.poll():
+                comp.on_message(msg, time.monotonic())
+            mono = time.monotonic()
+            now = comp.clock.now(mono)
+            beat_clock = now if math.isfinite(now) else mono
+            if beat_clock >= next_heartbeat_s or beat_clock + 5 < next_heartbeat_s:
+                link.heartbeat()
+                next_heartbeat_s = beat_clock + 1.0
+            if comp.supervisor.phase.value == "gates" and mono >= next_request_mono:
+                link.request_streams(STREAMS_HZ)
+                next_request_mono = mono + 2.0
+            if math.isfinite(now):
+                if next_tick_s is None or now + 1.0 < next_tick_s:
+                    next_tick_s = now
+                if now >= next_tick_s:
+                    comp.tick(mono)
+                    next_tick_s += 1.0 / cfg.rate_hz
+                    if now > next_tick_s + 0.5:  # fell far behind: skip, do not burst
+                        next_tick_s = now + 1.0 / cfg.rate_hz
+            elif comp.supervisor.phase.value == "gates":
+                comp.tick(mono)  # lets the gate timeout run before any vehicle message
+            if not quiet and comp.status_line and mono - last_status > 0.2:
+                print(f"\r{comp.status_line}", end="", flush=True)
+                last_status = mono
+            wait = (
+                0.05
+                if next_tick_s is None or not math.isfinite(now)
+                else (next_tick_s - now) / max(comp.clock.speedup, 1e-3)
+            )
+            link.wait(min(max(wait, 0.0), 0.05))
+    finally:
+        summary = comp.summary(policy=str(policy.path) if policy is not None else "")
+        if summary_json is not None:
+            write_json_atomic(summary_json, summary)
+        if log_dir is not None:
+            write_json_atomic(log_dir / "summary.json", summary)
+        link.close()
+        if logf is not None:
+            logf.close()
+    if not quiet:
+        print()
+        print(json.dumps({k: summary[k] for k in ("outcome", "v_dz", "v_rel_z", "d_xy", "ttc", "reason")}))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="vsqp-companion", description=__doc__.splitlines()[0])
+    p.add_argument("--connect", required=True, help="pymavlink connection string, e.g. udp:127.0.0.1:14550")
+    p.add_argument("--guidance", choices=("ppo", "pid-rel", "pid-abs"))
+    p.add_argument("--policy", type=Path, help=f"policy file (default {SHIPPED_POLICY.name}, shipped)")
+    p.add_argument("--vehicle-sysid", type=int)
+    p.add_argument("--ship-sysid", type=int)
+    p.add_argument("--rate", type=float, dest="rate_hz")
+    p.add_argument("--takeoff", action="store_true", default=None, help="take off from the deck first")
+    p.add_argument("--signing-key", type=Path)
+    p.add_argument("--log", type=Path, help="folder for the flight tlog, log and summary")
+    p.add_argument("--summary-json", type=Path)
+    p.add_argument("--config", type=Path)
+    p.add_argument("--timeout", type=float, default=600.0, help="give up after this many wall seconds")
+    p.add_argument("--quiet", action="store_true")
+    args = p.parse_args(argv)
+    try:
+        cfg = load_config(args.config, vars(args))
+        key = signing_key(args.signing_key) if args.signing_key else None
+        summary = run(cfg, args.connect, args.policy, key, args.log, args.summary_json, args.timeout, args.quiet)
+    except (ValueError, PolicyFileError, LinkError) as exc:
+        print(f"vsqp-companion: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return 0 if summary["outcome"] == "landed" else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,194 @@
+"""Vehicle and ship state from MAVLink message contents, on the vehicle's clock.
+
+Pure: the companion's I/O layer decodes messages and calls these with plain numbers and
+the vehicle time (seconds) at which each sample is valid. Nothing here reads a clock.
+
+- :class:`VehicleClock` turns the vehicle's ``time_boot_ms`` into "vehicle time now"
+  between messages, scaled by the SITL's ``SIM_SPEEDUP`` (1 on a real autopilot).
+- :class:`VehicleEstimator`: position and velocity from LOCAL_POSITION_NED, measured
+  acceleration from HIGHRES_IMU's body specific force rotated by ATTITUDE (plus
+  gravity), extrapolated to the query time.
+- :class:`ShipEstimator`: pad position from the beacon's GLOBAL_POSITION_INT converted
+  to local NED on the vehicle's EKF origin (pymap3d), velocity from the message,
+  acceleration from successive velocities (low-passed), predicted between beacon
+  messages; implausible jumps are rejected and counted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymap3d
+
+GRAVITY_M_S2 = 9.80665
+
+
+class VehicleClock:
+    """Vehicle time from ``time_boot_ms`` and the local monotonic clock.
+
+    ``sync(boot_s, mono_s)`` on every vehicle message; ``now(mono_s)`` extrapolates with
+    ``speedup`` simulated seconds per wall second. Never runs backwards.
+    """
+
+    def __init__(self, speedup: float = 1.0):
+        self.speedup = speedup
+        self._boot_s: float | None = None
+        self._mono_s = 0.0
+        self._last = -math.inf
+
+    @property
+    def synced(self) -> bool:
+        return self._boot_s is not None
+
+    def sync(self, boot_s: float, mono_s: float) -> None:
+        if self._boot_s is not None and boot_s + 5.0 < self._boot_s:
+            self._last = -math.inf  # the autopilot rebooted: start over
+        self._boot_s, self._mono_s = boot_s, mono_s
+
+    def now(self, mono_s: float) -> float:
+        if self._boot_s is None:
+            return math.nan
+        t = self._boot_s + (mono_s - self._mono_s) * self.speedup
+        self._last = max(self._last, t)
+        return self._last
+
+
+def ned_from_body(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rotation taking FRD body vectors to NED (ZYX Euler angles)."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array(
+        [
+            [cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
+            [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
+            [-sp, sr * cp, cr * cp],
+        ]
+    )
+
+
+def finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+@dataclass
+class Kinematic:
+    """A state estimate valid at ``t_s`` (vehicle time)."""
+
+    t_s: float
+    pos_ned_m: np.ndarray
+    vel_ned_m_s: np.ndarray
+    acc_ned_m_s2: np.ndarray
+
+    def predict(self, t_s: float) -> Kinematic:
+        dt = max(0.0, t_s - self.t_s)
+        return Kinematic(
+            t_s,
+            self.pos_ned_m + self.vel_ned_m_s * dt + 0.5 * self.acc_ned_m_s2 * dt * dt,
+            self.vel_ned_m_s + self.acc_ned_m_s2 * dt,
+            self.acc_ned_m_s2.copy(),
+        )
+
+
+class VehicleEstimator:
+    """The vehicle's p, v (LOCAL_POSITION_NED) and measured a (HIGHRES_IMU + ATTITUDE)."""
+
+    MAX_SPEED_M_S = 60.0
+    MAX_ACCEL_M_S2 = 30.0
+
+    def __init__(self) -> None:
+        self.pos_t_s = -math.inf
+        self.pos = np.zeros(3)
+        self.vel = np.zeros(3)
+        self.acc = np.zeros(3)
+        self.acc_t_s = -math.inf
+        self.attitude: tuple[float, float, float] | None = None
+        self.rejected = 0
+
+    def on_local_position(self, t_s: float, pos: tuple[float, float, float], vel: tuple[float, float, float]) -> bool:
+        if not finite(t_s, *pos, *vel) or max(abs(v) for v in vel) > self.MAX_SPEED_M_S:
+            self.rejected += 1
+            return False
+        self.pos_t_s, self.pos, self.vel = t_s, np.array(pos, float), np.array(vel, float)
+        return True
+
+    def on_attitude(self, roll: float, pitch: float, yaw: float) -> bool:
+        if not finite(roll, pitch, yaw):
+            self.rejected += 1
+            return False
+        self.attitude = (roll, pitch, yaw)
+        return True
+
+    def on_specific_force(self, t_s: float, f_body: tuple[float, float, float]) -> bool:
+        """HIGHRES_IMU xacc, yacc, zacc (m/s^2, FRD): a_ned = R f + g."""
+        if self.attitude is None or not finite(t_s, *f_body):
+            self.rejected += 1
+            return False
+        acc = ned_from_body(*self.attitude) @ np.array(f_body, float) + np.array([0.0, 0.0, GRAVITY_M_S2])
+        if np.max(np.abs(acc)) > self.MAX_ACCEL_M_S2:
+            self.rejected += 1
+            return False
+        self.acc_t_s, self.acc = t_s, acc
+        return True
+
+    def age_s(self, now_s: float) -> float:
+        return now_s - min(self.pos_t_s, self.acc_t_s)
+
+    def state(self, now_s: float) -> Kinematic:
+        """Position and velocity extrapolated to ``now_s`` with the measured acceleration."""
+        return Kinematic(self.pos_t_s, self.pos, self.vel, self.acc).predict(now_s)
+
+
+class ShipEstimator:
+    """The pad from the beacon's GLOBAL_POSITION_INT, in local NED on ``origin``."""
+
+    MAX_SPEED_M_S = 20.0  # a pad moving faster than this is a bad fix or a spoof
+    JUMP_MARGIN_M = 2.0
+    ACC_SMOOTHING = 0.5  # low-pass factor on the velocity-difference acceleration
+
+    def __init__(self) -> None:
+        self.origin: tuple[float, float, float] | None = None
+        self.last: Kinematic | None = None
+        self.rejected = 0
+        self.acc_samples = 0
+
+    def set_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> bool:
+        if not finite(lat_deg, lon_deg, alt_m) or abs(lat_deg) > 90 or abs(lon_deg) > 180:
+            return False
+        self.origin = (lat_deg, lon_deg, alt_m)
+        return True
+
+    def on_global_position(
+        self, t_s: float, lat_deg: float, lon_deg: float, alt_m: float, vel_ned_m_s: tuple[float, float, float]
+    ) -> bool:
+        if self.origin is None or not finite(t_s, lat_deg, lon_deg, alt_m, *vel_ned_m_s):
+            self.rejected += 1
+            return False
+        n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt_m, *self.origin)
+        pos, vel = np.array([n, e, d], float), np.array(vel_ned_m_s, float)
+        if np.max(np.abs(vel)) > self.MAX_SPEED_M_S:
+            self.rejected += 1
+            return False
+        acc = np.zeros(3)
+        if self.last is not None:
+            dt = t_s - self.last.t_s
+            expected = self.last.predict(t_s).pos_ned_m
+            if dt <= 0:
+                self.rejected += 1
+                return False
+            if np.linalg.norm(pos - expected) > self.MAX_SPEED_M_S * dt + self.JUMP_MARGIN_M:
+                self.rejected += 1  # an implausible jump: keep the track, count it
+                return False
+            raw = (vel - self.last.vel_ned_m_s) / dt if dt < 1.0 else np.zeros(3)
+            k = self.ACC_SMOOTHING if self.acc_samples else 0.0  # the first difference is taken as is
+            acc = k * self.last.acc_ned_m_s2 + (1 - k) * raw
+            self.acc_samples = self.acc_samples + 1 if dt < 1.0 else 0
+        self.last = Kinematic(t_s, pos, vel, acc)
+        return True
+
+    def age_s(self, now_s: float) -> float:
+        return math.inf if self.last is None else now_s - self.last.t_s
+
+    def state(self, now_s: float) -> Kinematic | None:
+        return None if self.last is None else self.last.predict(now_s)

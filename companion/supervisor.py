@@ -1,0 +1,135 @@
+"""Safety supervisor and landing phases: pure decisions on estimates and ages.
+
+========== ==================================================================================
+phase      meaning
+========== ==================================================================================
+gates      waiting for the start-up gates (vehicle, beacon, streams, origin)
+takeoff    (``--takeoff``) GUIDED, arm, climb to the approach height above the pad
+approach   holding over the pad at the approach height until settled
+landing    the guidance law flies the descent
+touchdown  contact detected; setpoints stop, disarm requested
+done       summary written
+aborted    the supervisor gave up: climb away and hand back to the autopilot
+========== ==================================================================================
+
+Watchdogs, checked every guidance tick (vehicle time):
+
+- vehicle state older than ``vehicle_stale_s`` (0.5 s) or beacon older than
+  ``ship_stale_s`` (1.5 s): **hold** (command the pad's last acceleration, i.e. zero
+  relative acceleration, no descent); still stale ``abort_after_s`` later: **abort**.
+- non-finite observation or action: **abort** at once.
+- outside the geofence (``fence_radius_m`` from the pad, ``fence_height_m`` above it) or
+  longer than ``time_limit_s`` in the landing phase: **abort**.
+- the pilot or the autopilot leaves GUIDED (or disarms) while we command: **stop
+  commanding at once** and report (``mode_lost``), never fight the pilot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+
+
+class Phase(StrEnum):
+    GATES = "gates"
+    TAKEOFF = "takeoff"
+    APPROACH = "approach"
+    LANDING = "landing"
+    TOUCHDOWN = "touchdown"
+    DONE = "done"
+    ABORTED = "aborted"
+
+
+class Verdict(StrEnum):
+    OK = "ok"
+    HOLD = "hold"
+    ABORT = "abort"
+    MODE_LOST = "mode_lost"
+
+
+@dataclass(frozen=True)
+class Limits:
+    vehicle_stale_s: float = 0.5
+    ship_stale_s: float = 1.5
+    abort_after_s: float = 2.0
+    fence_radius_m: float = 8.0
+    fence_height_m: float = 30.0
+    time_limit_s: float = 60.0
+
+
+@dataclass
+class Check:
+    verdict: Verdict
+    reason: str = ""
+
+
+class Supervisor:
+    """Holds the phase and the stale timers; ``check`` returns the verdict of one tick."""
+
+    def __init__(self, limits: Limits | None = None):
+        self.limits = limits or Limits()
+        self.phase = Phase.GATES
+        self.stale_since_s: float | None = None
+        self.landing_since_s: float | None = None
+        self.events: dict[str, int] = {
+            "hold": 0,
+            "abort": 0,
+            "mode_lost": 0,
+            "stale_vehicle": 0,
+            "stale_ship": 0,
+            "non_finite": 0,
+            "geofence": 0,
+            "time_limit": 0,
+        }
+
+    def enter(self, phase: Phase, now_s: float) -> None:
+        self.phase = phase
+        if phase == Phase.LANDING:
+            self.landing_since_s = now_s
+
+    def check(
+        self,
+        now_s: float,
+        vehicle_age_s: float,
+        ship_age_s: float,
+        guided_armed: bool,
+        rel_pos_ned_m=None,
+        values_finite: bool = True,
+    ) -> Check:
+        lim = self.limits
+        if not guided_armed:
+            self.events["mode_lost"] += 1
+            return Check(Verdict.MODE_LOST, "vehicle left GUIDED or disarmed")
+        if not values_finite:
+            self.events["non_finite"] += 1
+            self.events["abort"] += 1
+            return Check(Verdict.ABORT, "non-finite observation or action")
+        stale = []
+        if not vehicle_age_s <= lim.vehicle_stale_s:
+            stale.append(f"vehicle state {vehicle_age_s:.1f} s old")
+        if not ship_age_s <= lim.ship_stale_s:
+            stale.append(f"ship beacon {ship_age_s:.1f} s old")
+        if stale:
+            if self.stale_since_s is None:
+                self.stale_since_s = now_s
+                self.events["stale_vehicle" if "vehicle" in stale[0] else "stale_ship"] += 1
+            if now_s - self.stale_since_s >= lim.abort_after_s:
+                self.events["abort"] += 1
+                return Check(Verdict.ABORT, "; ".join(stale))
+            self.events["hold"] += 1
+            return Check(Verdict.HOLD, "; ".join(stale))
+        self.stale_since_s = None
+        if rel_pos_ned_m is not None:
+            horizontal = math.hypot(rel_pos_ned_m[0], rel_pos_ned_m[1])
+            height = -rel_pos_ned_m[2]
+            if horizontal > lim.fence_radius_m or height > lim.fence_height_m:
+                self.events["geofence"] += 1
+                self.events["abort"] += 1
+                return Check(Verdict.ABORT, f"geofence: {horizontal:.1f} m off, {height:.1f} m up")
+        if self.phase == Phase.LANDING and self.landing_since_s is not None:
+            if now_s - self.landing_since_s > lim.time_limit_s:
+                self.events["time_limit"] += 1
+                self.events["abort"] += 1
+                return Check(Verdict.ABORT, f"landing took longer than {lim.time_limit_s:.0f} s")
+        return Check(Verdict.OK)

@@ -1,0 +1,295 @@
+"""The companion fed synthetic MAVLink messages and a fake clock: no sockets."""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymap3d
+import pytest
+from pymavlink import mavutil
+
+from companion.app import GUIDED, Companion, CompanionConfig
+from companion.estimator import GRAVITY_M_S2
+from companion.guidance import PidRel, PpoGuidance
+from companion.policy import Policy
+from companion.supervisor import Phase
+from sitl.autopilot import body_from_ned
+from training.env import EnvConfig, LandingCore
+
+mavlink = mavutil.mavlink
+ORIGIN = (51.9, 3.5, 5.0)
+
+
+class Msg:
+    def __init__(self, mtype, sysid=1, compid=1, **fields):
+        self._type, self._sys, self._comp = mtype, sysid, compid
+        self.__dict__.update(fields)
+
+    def get_type(self):
+        return self._type
+
+    def get_srcSystem(self):
+        return self._sys
+
+    def get_srcComponent(self):
+        return self._comp
+
+
+@dataclass
+class Outbox:
+    setpoints: list = field(default_factory=list)
+    commands: list = field(default_factory=list)
+    modes: list = field(default_factory=list)
+    texts: list = field(default_factory=list)
+
+    def setpoint(self, accel, time_boot_ms):
+        self.setpoints.append((time_boot_ms, np.array(accel)))
+
+    def command(self, command, *params):
+        self.commands.append((command, params))
+
+    def set_mode(self, custom_mode):
+        self.modes.append(custom_mode)
+
+    def status(self, severity, text):
+        self.texts.append(text)
+
+
+def heartbeat(mode=GUIDED, armed=True):
+    base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+    return Msg("HEARTBEAT", type=mavlink.MAV_TYPE_QUADROTOR, base_mode=base, custom_mode=mode)
+
+
+def vehicle_msgs(t_s, pos, vel, acc):
+    tb = int(round(t_s * 1000))
+    f_ned = np.asarray(acc) - [0, 0, GRAVITY_M_S2]
+    roll, pitch = 0.1, -0.05
+    f_body = body_from_ned(roll, pitch, 0.0) @ f_ned
+    return [
+        Msg("LOCAL_POSITION_NED", time_boot_ms=tb, x=pos[0], y=pos[1], z=pos[2], vx=vel[0], vy=vel[1], vz=vel[2]),
+        Msg("ATTITUDE", time_boot_ms=tb, roll=roll, pitch=pitch, yaw=0.0),
+        Msg("HIGHRES_IMU", time_usec=tb * 1000, xacc=f_body[0], yacc=f_body[1], zacc=f_body[2]),
+    ]
+
+
+def ship_msg(t_s, pos, vel):
+    lat, lon, alt = pymap3d.ned2geodetic(*pos, *ORIGIN)
+    return Msg(
+        "GLOBAL_POSITION_INT",
+        sysid=17,
+        time_boot_ms=int(t_s * 1000),
+        lat=int(round(lat * 1e7)),
+        lon=int(round(lon * 1e7)),
+        alt=int(round(alt * 1000)),
+        relative_alt=0,
+        vx=int(round(vel[0] * 100)),
+        vy=int(round(vel[1] * 100)),
+        vz=int(round(vel[2] * 100)),
+        hdg=0,
+    )
+
+
+class World:
+    """Feeds a companion consistent messages of a vehicle and a pad (its own simple motion)."""
+
+    def __init__(self, comp, pad_pos=(0.0, 0.0, 0.0), veh_pos=(0.0, 0.0, -10.0)):
+        self.comp, self.t = comp, 0.0
+        self.veh = [np.array(veh_pos, float), np.zeros(3), np.zeros(3)]
+        self.pad = [np.array(pad_pos, float), np.zeros(3)]
+        self.mode, self.armed = GUIDED, True
+        self.vehicle_alive = self.ship_alive = True
+
+    def feed(self, m):
+        self.comp.on_message(m, self.t)  # mono clock == vehicle clock (speed-up 1)
+
+    def start(self):
+        self.feed(heartbeat(self.mode, self.armed))
+        self.feed(
+            Msg(
+                "GPS_GLOBAL_ORIGIN",
+                latitude=int(ORIGIN[0] * 1e7),
+                longitude=int(ORIGIN[1] * 1e7),
+                altitude=int(ORIGIN[2] * 1000),
+            )
+        )
+        self.feed(Msg("HEARTBEAT", sysid=17, type=mavlink.MAV_TYPE_SURFACE_BOAT, base_mode=0, custom_mode=0))
+
+    def step(self, dt=0.05):
+        self.t += dt
+        if self.vehicle_alive:
+            if round(self.t * 20) % 20 == 0:
+                self.feed(heartbeat(self.mode, self.armed))
+            for m in vehicle_msgs(self.t, *self.veh):
+                self.feed(m)
+        if self.ship_alive and round(self.t * 20) % 2 == 0:
+            self.feed(ship_msg(self.t, *self.pad))
+            if round(self.t * 20) % 20 == 0:
+                self.feed(Msg("HEARTBEAT", sysid=17, type=mavlink.MAV_TYPE_SURFACE_BOAT, base_mode=0, custom_mode=0))
+        if round(self.t * 20) % 2 == 0:
+            self.comp.tick(self.t)
+
+    def run(self, seconds, dt=0.05):
+        for _ in range(int(round(seconds / dt))):
+            self.step(dt)
+
+
+def make(law=None, **cfg):
+    out = Outbox()
+    comp = Companion(CompanionConfig(guidance="pid-rel", approach_settle_s=0.5, **cfg), law or PidRel(1), out)
+    return comp, out
+
+
+def random_policy(layout="deck12-v1", seed=0):
+    rng = np.random.default_rng(seed)
+    size = 12 if layout == "deck12-v1" else 9
+    w = (rng.normal(size=(16, size)), rng.normal(size=(3, 16)) * 0.3)
+    b = (rng.normal(size=16) * 0.1, rng.normal(size=3) * 0.1)
+    return Policy(layout, "tanh", w, b, rng.normal(size=size), rng.uniform(0.5, 2, size), 10.0, 1e-8)
+
+
+@pytest.mark.parametrize("layout", ["paper9-v1", "deck12-v1"])
+def test_observation_equals_the_env_for_the_same_state(layout):
+    core = LandingCore(1, EnvConfig(ship="paper-train", observation=layout), seeds=[4])
+    core.reset_envs(np.array([0]))
+    for _ in range(37):
+        core.step(np.array([[0.1, -0.2, 0.3]]))
+    v, pad = core.vehicle, core.pad
+    law = PpoGuidance(random_policy(layout))
+    comp, _ = make(law)
+    world = World(comp)
+    world.start()
+    t = 12.0
+    world.t = t
+    for m in vehicle_msgs(t, v.pos_ned_m[0], v.vel_ned_m_s[0], v.accel_ned_m_s2[0]):
+        comp.on_message(m, t)
+    comp.on_message(ship_msg(t, pad.pos_ned_m[0], pad.vel_ned_m_s[0]), t)
+    comp.on_message(
+        ship_msg(
+            t + 0.1,
+            pad.pos_ned_m[0] + 0.1 * pad.vel_ned_m_s[0] + 0.005 * pad.acc_ned_m_s2[0],
+            pad.vel_ned_m_s[0] + 0.1 * pad.acc_ned_m_s2[0],
+        ),
+        t + 0.1,
+    )
+    obs_companion = law.observe(comp.kinematics(t + 0.1))
+    # the env's observation at the same instant (0.1 s later for the vehicle: extrapolated)
+    vp = v.pos_ned_m + 0.1 * v.vel_ned_m_s + 0.005 * v.accel_ned_m_s2
+    vv = v.vel_ned_m_s + 0.1 * v.accel_ned_m_s2
+    from companion.observation import build_observation
+
+    pad_p = pad.pos_ned_m + 0.1 * pad.vel_ned_m_s + 0.005 * pad.acc_ned_m_s2
+    obs_env = build_observation(
+        layout, vp, vv, v.accel_ned_m_s2, pad_p, pad.vel_ned_m_s + 0.1 * pad.acc_ned_m_s2, pad.acc_ned_m_s2
+    )
+    # MAVLink quantisation: 1e-7 deg (1 cm), 1 mm, 1 cm/s; the pad acceleration is estimated
+    tol = np.full(obs_env.shape[1], 0.03)
+    if layout == "deck12-v1":
+        tol[10] = 0.15
+    assert np.all(np.abs(obs_companion - obs_env) <= tol), (obs_companion, obs_env)
+
+
+def test_gates_then_landing_with_setpoints():
+    comp, out = make()
+    world = World(comp)
+    world.start()
+    world.run(3.0)
+    assert comp.supervisor.phase == Phase.LANDING
+    assert out.setpoints and all(np.all(np.isfinite(a)) for _, a in out.setpoints)
+    assert "Companion: gates passed" in out.texts
+
+
+def test_gate_timeout_names_what_is_missing():
+    comp, out = make(gate_timeout_s=2.0)
+    world = World(comp)
+    world.start()
+    world.ship_alive = False
+    world.run(3.0)
+    assert comp.outcome == "aborted" and "ship_position" in comp.reason
+    assert not out.setpoints
+
+
+def test_stale_beacon_holds_then_aborts_and_hands_back():
+    comp, out = make()
+    world = World(comp)
+    world.start()
+    world.run(3.0)
+    assert comp.supervisor.phase == Phase.LANDING
+    world.ship_alive = False
+    world.run(1.7)  # past the 1.5 s limit: hold
+    assert any("Hold" in t for t in out.texts) and comp.outcome is None
+    world.run(2.5)  # still stale: abort
+    assert comp.outcome == "aborted"
+    assert out.modes[-1] == 5  # LOITER
+    assert comp.summary()["safety_events"]["hold"] > 0
+
+
+def test_stale_vehicle_state_holds():
+    comp, out = make()
+    world = World(comp)
+    world.start()
+    world.run(3.0)
+    world.vehicle_alive = False
+    for _ in range(12):
+        world.t += 0.05
+        comp.tick(world.t)
+    assert any("vehicle state" in t for t in out.texts)
+
+
+def test_pilot_mode_change_stops_commanding_at_once():
+    comp, out = make()
+    world = World(comp)
+    world.start()
+    world.run(3.0)
+    world.mode = 5  # the pilot switches to LOITER; the autopilot's next heartbeat says so
+    world.feed(heartbeat(world.mode, world.armed))
+    n = len(out.setpoints)
+    world.run(1.0)
+    assert len(out.setpoints) == n
+    assert comp.outcome == "aborted" and "GUIDED" in comp.reason
+    assert not out.modes  # it does not fight the pilot
+
+
+class NanLaw(PidRel):
+    def accel(self, k, dt_s):
+        return np.full((1, 3), np.nan)
+
+
+def test_non_finite_action_aborts_and_nothing_non_finite_is_sent():
+    comp, out = make(law=NanLaw(1))
+    world = World(comp)
+    world.start()
+    world.run(4.0)
+    assert comp.outcome == "aborted" and "non-finite" in comp.reason
+    assert all(np.all(np.isfinite(a)) for _, a in out.setpoints)
+
+
+def test_non_finite_and_foreign_messages_are_rejected():
+    comp, out = make()
+    world = World(comp)
+    world.start()
+    world.run(1.0)
+    comp.on_message(Msg("LOCAL_POSITION_NED", time_boot_ms=1100, x=math.nan, y=0, z=0, vx=0, vy=0, vz=0), 1.1)
+    comp.on_message(Msg("GLOBAL_POSITION_INT", sysid=42, lat=0, lon=0, alt=0, vx=0, vy=0, vz=0), 1.1)
+    spoof = ship_msg(1.1, np.array([500.0, 0, 0]), np.zeros(3))  # the pad jumped 500 m
+    comp.on_message(spoof, 1.1)
+    s = comp.summary()
+    assert s["messages"]["foreign"] == 1
+    assert s["messages"]["rejected_vehicle"] >= 1 and s["messages"]["rejected_ship"] >= 1
+
+
+def test_touchdown_ends_with_summary_and_disarm():
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+    world.run(2.0)
+    assert comp.supervisor.phase == Phase.LANDING
+    for _ in range(120):  # descend onto the pad at 0.3 m/s
+        world.veh[1] = np.array([0.0, 0.0, 0.3])
+        world.veh[0] = world.veh[0] + world.veh[1] * 0.05
+        world.step()
+        if comp.outcome:
+            break
+    s = comp.summary()
+    assert s["outcome"] == "landed" and s["v_rel_z"] == pytest.approx(0.3, abs=0.02)
+    assert any(c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and p[0] == 0 for c, p in out.commands)
+    assert np.allclose(out.setpoints[-1][1], 0.0)  # the persistent acceleration target cancelled

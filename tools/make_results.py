@@ -1,0 +1,126 @@
+"""Write ``docs/results.md``: the Table 2 layout for every guidance law on every scenario.
+
+    python -m tools.make_results [--policy companion/policies/default.npz] [--episodes 200]
+        [--seed 0] [--records runs/ship] [--train-run runs/default] [--studies runs/studies]
+
+Each row is a fresh ``vsqp-eval`` run (``training.eval_cli.run``): ppo, pid-rel and
+pid-abs on the same episodes of (a) the paper's test case, (b) each measured record
+(``make data`` imports them into ``runs/ship/``), (c) WMO sea states 3, 4 and 5. The
+per-scenario JSON summaries and figures go to ``docs/results/``. Training cost comes
+from the training run's ``eval.json``; study tables are copied in if present.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from training.eval_cli import run as eval_run
+
+GUIDANCE = ("ppo", "pid-rel", "pid-abs")
+METRIC_ROWS = (("v_dz", "v_dz (m/s)"), ("v_rel_z", "v_rel_z (m/s)"), ("d_xy", "d_xy (m)"), ("ttc", "ttc (s)"))
+
+
+def fmt(x) -> str:
+    return "-" if x is None else f"{x:.4f}"
+
+
+def table(summaries: dict[str, dict]) -> list[str]:
+    lines = ["| label | min | max | mean | std | median |", "|---|---:|---:|---:|---:|---:|"]
+    for key, name in METRIC_ROWS:
+        for g, s in summaries.items():
+            st = s[key]
+            lines.append(
+                f"| {g} {name} | {fmt(st['min'])} | {fmt(st['max'])} | {fmt(st['mean'])} | "
+                f"{fmt(st['std'])} | {fmt(st['median'])} |"
+            )
+    lines.append("")
+    lines.append("| guidance | success | outcomes |")
+    lines.append("|---|---:|---|")
+    for g, s in summaries.items():
+        outcomes = ", ".join(f"{k} {v}" for k, v in s["outcomes"].items() if v)
+        lines.append(f"| {g} | {100 * s['success_rate']:.1f} % | {outcomes} |")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--policy", type=Path, default=Path("companion/policies/default.npz"))
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--records", type=Path, default=Path("runs/ship"))
+    p.add_argument("--train-run", type=Path, default=Path("runs/default"))
+    p.add_argument("--out", type=Path, default=Path("docs"))
+    args = p.parse_args(argv)
+
+    scenarios = [("paper", "(a) the paper's test case (Eq. 19)")]
+    for rec in sorted(args.records.glob("*.csv")):
+        scenarios.append((f"csv:{rec}", f"(b) measured record `{rec.name}`"))
+    scenarios += [(f"seastate:{k}", f"(c) spectral sea, WMO sea state {k}") for k in (3, 4, 5)]
+
+    fig_dir = args.out / "results"
+    lines = ["# Results: the shipped policy against the paper's PID baselines", ""]
+    lines.append(
+        f"Policy: `{args.policy}`. {args.episodes} episodes per scenario, seed {args.seed}; every "
+        "guidance law meets the same episodes. Metrics as DESIGN.md (touchdown at <= 0.1 m above "
+        "the pad; statistics over every episode that touched down, crashes included)."
+    )
+    lines.append("")
+    lines.append(
+        "Reproduce: `make data && python -m tools.make_results`; one row: "
+        f"`vsqp-eval --guidance ppo --scenario paper --episodes {args.episodes} --seed {args.seed} "
+        "--json out.json`."
+    )
+    all_summaries = {}
+    for scenario, title in scenarios:
+        tag = scenario.replace("csv:", "").replace("/", "_").replace(":", "_").replace(".csv", "")
+        summaries = {}
+        for g in GUIDANCE:
+            guidance = f"ppo:{args.policy}" if g == "ppo" else g
+            s = eval_run(
+                guidance,
+                scenario,
+                args.episodes,
+                args.seed,
+                fig_dir / f"{tag}_{g}.json",
+                plots=fig_dir / f"{tag}_{g}" if g in ("ppo", "pid-rel") else None,
+            )
+            summaries[g] = s
+            print(
+                f"{scenario:<32} {g:<8} success {100 * s['success_rate']:5.1f} %  "
+                f"v_dz mean {fmt(s['v_dz']['mean'])} max {fmt(s['v_dz']['max'])}  "
+                f"v_rel_z mean {fmt(s['v_rel_z']['mean'])}",
+                flush=True,
+            )
+        all_summaries[scenario] = summaries
+        lines += ["", f"## {title}", "", f"Scenario `{scenario}`.", ""] + table(summaries)
+        ratio = None
+        if summaries["ppo"]["v_rel_z"]["mean"] and summaries["pid-rel"]["v_rel_z"]["mean"]:
+            ratio = summaries["pid-rel"]["v_rel_z"]["mean"] / summaries["ppo"]["v_rel_z"]["mean"]
+            lines += ["", f"Mean `v_rel_z`: pid-rel / ppo = {ratio:.2f}."]
+        lines += [
+            "",
+            f"![ppo trajectories](results/{tag}_ppo/trajectories.png)",
+            f"![pid-rel trajectories](results/{tag}_pid-rel/trajectories.png)",
+        ]
+    cost = args.train_run / "eval.json"
+    if cost.exists():
+        c = json.loads(cost.read_text())
+        lines += [
+            "",
+            "## Training cost",
+            "",
+            f"{c['steps']:,} env steps in {c['wall_s']:.0f} s wall ({c['steps_per_s']:,.0f} steps/s) on this "
+            f"2-core machine; `vsqp-train --config training/configs/default.yaml` (config digest "
+            f"`{c['config_digest'][:12]}`).",
+        ]
+    (args.out / "results.json").write_text(json.dumps(all_summaries, indent=2))
+    (args.out / "results.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {args.out / 'results.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
