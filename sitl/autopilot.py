@@ -94,6 +94,7 @@ class Params:
             "SIM_FREEBOARD": 1.5,  # m: deck height above the water
             "SIM_WIND_SPD": 0.0,  # m/s^2 of gust acceleration (std)
             "SIM_NOISE": 0.0,  # sensor noise scale (1 = typical GNSS/IMU noise)
+            "SIM_BCN_MUTE": 0.0,  # s: setting it silences the ship beacon for that long (fault test)
         }
     )
     limits: dict[str, tuple[float, float]] = field(
@@ -111,6 +112,7 @@ class Params:
             "SIM_FREEBOARD": (0.0, 20.0),
             "SIM_WIND_SPD": (0.0, 5.0),
             "SIM_NOISE": (0.0, 10.0),
+            "SIM_BCN_MUTE": (0.0, 3600.0),
         }
     )
     read_only: frozenset[str] = frozenset({"SIM_SPEEDUP"})

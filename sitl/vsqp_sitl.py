@@ -162,7 +162,10 @@ def make_ship(spec: str, horizon_s: float, seed: int):
     kind, _, arg = spec.partition(":")
     rng = np.random.default_rng(seed)
     if kind == "csv":
-        ship = RecordedShip(1, load_record_csv(arg), horizon_s)
+        record = load_record_csv(arg)
+        # replay one gap-free stretch: as long as asked, at most the longest segment
+        longest = float(record.segment_durations_s().max())
+        ship = RecordedShip(1, record, min(horizon_s, 0.999 * longest))
     elif kind in ("paper", "paper-train"):
         ship = HarmonicShip(1, PaperShipConfig(axes="z" if kind == "paper" else "xyz"))
     elif kind == "spectral":
@@ -329,7 +332,7 @@ class Sitl:
             self.close()
             raise
         self.stop = False
-        self._pending_events = 0
+        self.beacon_muted_until_s = -1.0
 
     # --- time and logging -----------------------------------------------------------
 
@@ -410,6 +413,13 @@ class Sitl:
             self.counters["bad_packets"] += 1
             return
         target_sys = getattr(msg, "target_system", None)
+        if (
+            target_sys != VEHICLE_SYSID
+            and msg.get_srcSystem() not in (VEHICLE_SYSID, SHIP_SYSID)
+            or msg.get_srcComponent() != VEHICLE_COMPID
+            and target_sys in (None, 0)
+        ):
+            self.route(link, msg)  # MAVLink routing, as ArduPilot forwards between its links
         if target_sys not in (None, 0, VEHICLE_SYSID):
             self.counters["foreign_packets"] += 1
             return
@@ -421,6 +431,16 @@ class Sitl:
         except (ValueError, TypeError, OverflowError, KeyError) as exc:  # malformed field values
             self.counters["bad_packets"] += 1
             self.ap.event(mavlink.MAV_SEVERITY_WARNING, f"Bad {mtype}: {type(exc).__name__}")
+
+    def route(self, came_from: Link, msg) -> None:
+        """Forward a packet that is not only for this vehicle to the other links."""
+        buf = msg.get_msgbuf()
+        for other in self.links:
+            if other is not came_from:
+                try:
+                    other.conn.write(buf)
+                except OSError:
+                    self.counters["send_errors"] += 1
 
     def ack(self, link: Link, msg, command: int, result: int) -> None:
         link.send(
@@ -533,6 +553,8 @@ class Sitl:
             return  # ArduPilot ignores unknown parameters
         if not self.ap.params.set(name, float(msg.param_value)):
             self.ap.event(mavlink.MAV_SEVERITY_WARNING, f"Param {name}: value refused")
+        elif name == "SIM_BCN_MUTE":
+            self.beacon_muted_until_s = self.t_s + self.ap.params[name]
         names = self.ap.params.names()
         for each in self.links:  # ArduPilot announces the new value on every link
             self.send_param(each, name, names.index(name), len(names))
@@ -562,8 +584,9 @@ class Sitl:
                 if interval > 0 and t + 1e-9 >= link.next_due_s[name]:
                     link.next_due_s[name] = max(link.next_due_s[name] + interval, t)
                     self.send_message(link, name)
+            muted = t < self.beacon_muted_until_s
             for name, hz in (("HEARTBEAT", 1.0), ("GLOBAL_POSITION_INT", self.cfg.ship_rate_hz), ("ATTITUDE", 2.0)):
-                if hz > 0 and t + 1e-9 >= link.ship_next_s[name]:
+                if hz > 0 and t + 1e-9 >= link.ship_next_s[name] and not muted:
                     link.ship_next_s[name] = max(link.ship_next_s[name] + 1.0 / hz, t)
                     link.send(link.ship, self.ship_message(name))
             due = [d for n, d in link.next_due_s.items() if link.interval_s[n] > 0]

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from sitl.autopilot import Params
 from tests.conftest import REPO
 from tests.sitl_harness import free_udp_port
 
@@ -77,7 +78,7 @@ def test_mavproxy_sees_vehicle_reads_params_and_changes_mode(tmp_path):
         gcs.expect("Detected vehicle 1:1")
         gcs.expect("Detected vehicle 17:1")
         count = int(gcs.expect("Received").split("Received")[1].split()[0])
-        assert count == 13
+        assert count == len(Params().values)
         gcs.send("param show GUID_TIMEOUT")
         assert gcs.expect("GUID_TIMEOUT").split()[-1] == "3.0"
         gcs.send("param set GUID_TIMEOUT 2.5")

@@ -1,0 +1,157 @@
+"""End to end: vsqp-companion against the SITL over loopback (each test its own pair)."""
+
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+
+from tests.conftest import REPO
+from tests.sitl_harness import free_udp_port, mavlink, mavutil, set_mode, wait_for
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
+
+
+class Flight:
+    """A SITL sending to the companion's port and to a test ground station's port."""
+
+    def __init__(self, tmp_path, sitl_args=(), companion_args=()):
+        self.port, self.gcs_port = free_udp_port(), free_udp_port()
+        self.gcs = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{self.gcs_port}", source_system=255, source_component=190
+        )
+        self.sitl = subprocess.Popen(
+            [
+                sys.executable,
+                "sitl/vsqp_sitl.py",
+                "--out",
+                f"udp:127.0.0.1:{self.port}",
+                "--out",
+                f"udp:127.0.0.1:{self.gcs_port}",
+                *sitl_args,
+            ],
+            cwd=REPO,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        self.summary_path = tmp_path / "summary.json"
+        self.companion = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "companion.cli",
+                "--connect",
+                f"udp:127.0.0.1:{self.port}",
+                "--quiet",
+                "--summary-json",
+                str(self.summary_path),
+                "--log",
+                str(tmp_path / "log"),
+                "--timeout",
+                "240",
+                *companion_args,
+            ],
+            cwd=REPO,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+
+    def wait_text(self, text, timeout_s=120):
+        return wait_for(self.gcs, lambda m: m.get_type() == "STATUSTEXT" and text in m.text, timeout_s)
+
+    def finish(self, timeout_s=240):
+        out, _ = self.companion.communicate(timeout=timeout_s)
+        summary = json.loads(self.summary_path.read_text())
+        return self.companion.returncode, summary, out
+
+    def close(self):
+        for p in (self.companion, self.sitl):
+            if p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+        self.gcs.close()
+
+
+@pytest.fixture
+def flight(tmp_path):
+    made = []
+
+    def start(sitl_args=(), companion_args=()):
+        f = Flight(tmp_path, sitl_args, companion_args)
+        made.append(f)
+        return f
+
+    yield start
+    for f in made:
+        f.close()
+
+
+def vehicle_mode_becomes(gcs, mode, timeout_s=10):
+    return (
+        wait_for(
+            gcs,
+            lambda m: (
+                m.get_type() == "HEARTBEAT"
+                and m.get_srcSystem() == 1
+                and m.get_srcComponent() == 1
+                and m.custom_mode == mode
+            ),
+            timeout_s,
+        )
+        is not None
+    )
+
+
+def impact_from_sitl(f):
+    note = f.wait_text("impact", 10)
+    return None if note is None else float(note.text.split("impact")[1].split("m/s")[0])
+
+
+@pytest.mark.parametrize("guidance", ["pid-rel", "pid-abs"])
+def test_landing_on_the_paper_ship(flight, guidance):
+    f = flight(("--speedup", "10", "--ship", "paper", "--seed", "3"), ("--guidance", guidance))
+    rc, s, out = f.finish()
+    assert s["outcome"] in ("landed", "crashed"), (s, out)
+    assert rc == (0 if s["outcome"] == "landed" else 1)
+    assert s["v_rel_z"] is not None and 0 <= s["v_rel_z"] < 5 and s["ttc"] > 2
+    assert s["guidance"] == guidance
+
+
+def test_landing_on_a_measured_record(flight, usv_record_csv):
+    f = flight(("--speedup", "10", "--ship", f"csv:{usv_record_csv}"), ("--guidance", "pid-rel"))
+    rc, s, out = f.finish()
+    assert s["outcome"] in ("landed", "crashed"), (s, out)
+
+
+def test_takeoff_from_the_deck_then_land(flight):
+    f = flight(("--speedup", "10", "--ship", "paper", "--start", "deck"), ("--guidance", "pid-rel", "--takeoff"))
+    assert f.wait_text("Takeoff to 10.0 m") is not None
+    rc, s, out = f.finish()
+    assert s["outcome"] in ("landed", "crashed"), (s, out)
+
+
+def test_pilot_mode_change_mid_descent(flight):
+    f = flight(("--speedup", "5", "--ship", "paper"), ("--guidance", "pid-rel"))
+    assert f.wait_text("Companion: landing") is not None
+    time.sleep(0.3)  # let it descend a little (wall time is not what the test waits on)
+    set_mode(f.gcs, "LOITER")
+    rc, s, out = f.finish()
+    assert rc != 0 and s["outcome"] == "aborted" and "GUIDED" in s["reason"]
+    # after the mode change the vehicle is the autopilot's: it holds in LOITER
+    assert vehicle_mode_becomes(f.gcs, 5)
+
+
+def test_beacon_loss_mid_descent_holds_then_aborts(flight):
+    f = flight(("--speedup", "5", "--ship", "paper"), ("--guidance", "pid-rel"))
+    assert f.wait_text("Companion: landing") is not None
+    f.gcs.mav.param_set_send(1, 1, b"SIM_BCN_MUTE", 30.0, mavlink.MAV_PARAM_TYPE_REAL32)
+    assert f.wait_text("Hold: ship beacon", 30) is not None
+    rc, s, out = f.finish()
+    assert s["outcome"] == "aborted" and "ship beacon" in s["reason"]
+    assert s["safety_events"]["hold"] > 0 and s["safety_events"]["abort"] == 1
+    assert vehicle_mode_becomes(f.gcs, 5)  # handed back: LOITER
