@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 SHIP_DATA ?= ../shared/data/ship_motion
 
-.PHONY: demo test lint bench data clean
+.PHONY: demo demo-offline test lint bench data results clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -19,7 +19,13 @@ runs/ship/usv.csv runs/ship/spotter.csv &: $(STAMP) tools/import_ship_data.py
 
 data: runs/ship/usv.csv
 
+# The main job: the SITL (airborne over the heaving pad, 20x real time) and the companion
+# with the shipped policy over loopback; prints the landing summary and stops both.
 demo: $(STAMP)
+	$(PY) -m tools.demo
+
+# The baselines and the shipped policy in the offline env (no MAVLink), with the records.
+demo-offline: $(STAMP)
 	-@$(MAKE) --no-print-directory data
 	$(PY) -m training.demo
 
@@ -32,6 +38,12 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) tools/bench/env_speed.py
+	$(PY) tools/bench/sitl_speed.py
+	$(PY) tools/bench/companion_latency.py
+	$(PY) tools/bench/train_speed.py
+
+results: $(STAMP) data
+	$(PY) -m tools.make_results
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache

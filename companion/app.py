@@ -14,6 +14,7 @@ bits) go out only while the vehicle is GUIDED and armed.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -98,6 +99,8 @@ class Companion:
         self.gates_since_mono: float | None = None
         self.commanding = False
         self.status_line = ""
+        self.arrivals: dict[str, deque] = {name: deque(maxlen=200) for name in STREAMS_HZ}
+        self.trajectory: list[tuple[float, float, float]] = []  # landing: (t, height, vel_d)
 
     # --- messages -------------------------------------------------------------------
 
@@ -116,6 +119,8 @@ class Companion:
         if tb is not None:
             self.clock.sync(tb / 1000.0, mono_s)
         now = self.clock.now(mono_s)
+        if mtype in self.arrivals and math.isfinite(now) and (mtype != "HEARTBEAT" or msg.get_srcComponent() == 1):
+            self.arrivals[mtype].append(now)
         if mtype == "HEARTBEAT":
             if msg.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER or msg.get_srcComponent() != 1:
                 return  # another companion or a camera on the same system
@@ -216,13 +221,23 @@ class Companion:
 
     GATES = ("heartbeat", "ship_heartbeat", "ship_position", "origin", "LOCAL_POSITION_NED", "ATTITUDE", "HIGHRES_IMU")
 
+    RATE_WINDOW_S = 2.0
+
+    def stream_rate_hz(self, name: str, now_s: float) -> float:
+        """Arrival rate of a stream over the last RATE_WINDOW_S of vehicle time."""
+        return sum(1 for t in self.arrivals[name] if now_s - t <= self.RATE_WINDOW_S) / self.RATE_WINDOW_S
+
     def missing_gates(self, now_s: float) -> list[str]:
         fresh = 2.0  # a gate counts if its message came within the last 2 s of vehicle time
-        return [
+        missing = [
             g
             for g in self.GATES
             if not (now_s - self.seen.get(g, -math.inf) <= fresh or g == "origin" and g in self.seen)
         ]
+        for name, hz in STREAMS_HZ.items():  # the requested rates must be arriving (half will do)
+            if self.stream_rate_hz(name, now_s) < 0.5 * hz:
+                missing.append(f"{name} at {hz:g} Hz")
+        return missing
 
     # --- the tick -------------------------------------------------------------------
 
@@ -280,6 +295,9 @@ class Companion:
                 self._abort(now, "non-finite action")
                 return
             self._send(accel, now)
+            self.trajectory.append(
+                (now - (self.guidance_start_s or now), float(-rel[2]), float(k.vehicle_vel_ned_m_s[0, 2]))
+            )
             self.status_line = (
                 f"landing  h {-rel[2]:6.2f} m  v_rel "
                 f"{(k.vehicle_vel_ned_m_s - k.pad_vel_ned_m_s)[0][2]:+5.2f} m/s  "

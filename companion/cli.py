@@ -38,6 +38,27 @@ def write_json_atomic(path: Path, data: dict) -> None:
     tmp.replace(path)
 
 
+def plot_landing(trajectory: list[tuple[float, float, float]], summary: dict, path: Path) -> None:
+    """Height above the pad over time, coloured by vertical speed (matplotlib, on request)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t, h, v = (list(x) for x in zip(*trajectory, strict=True))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    sc = ax.scatter(t, h, c=[abs(x) for x in v], cmap="RdYlGn_r", vmin=0, vmax=1.0, s=8)
+    fig.colorbar(sc, ax=ax, label="|v_dz| (m/s)")
+    ax.set_xlabel("time since guidance start (s)")
+    ax.set_ylabel("height above pad (m)")
+    ax.set_title(f"{summary['guidance']}: {summary['outcome']}, v_rel_z {summary['v_rel_z']}")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def load_config(path: Path | None, overrides: dict) -> CompanionConfig:
     data = {}
     if path is not None:
@@ -135,6 +156,8 @@ def run(
         link.close()
         if logf is not None:
             logf.close()
+        if plot is not None and comp.trajectory:
+            plot_landing(comp.trajectory, summary, plot)
     if not quiet:
         print()
         print(json.dumps({k: summary[k] for k in ("outcome", "v_dz", "v_rel_z", "d_xy", "ttc", "reason")}))
@@ -153,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--signing-key", type=Path)
     p.add_argument("--log", type=Path, help="folder for the flight tlog, log and summary")
     p.add_argument("--summary-json", type=Path)
+    p.add_argument("--plot", type=Path, help="write a height-over-time plot of the landing (needs matplotlib)")
     p.add_argument("--config", type=Path)
     p.add_argument("--timeout", type=float, default=600.0, help="give up after this many wall seconds")
     p.add_argument("--quiet", action="store_true")
@@ -160,7 +184,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = load_config(args.config, vars(args))
         key = signing_key(args.signing_key) if args.signing_key else None
-        summary = run(cfg, args.connect, args.policy, key, args.log, args.summary_json, args.timeout, args.quiet)
+        summary = run(
+            cfg, args.connect, args.policy, key, args.log, args.summary_json, args.timeout, args.quiet, args.plot
+        )
     except (ValueError, PolicyFileError, LinkError) as exc:
         print(f"vsqp-companion: {exc}", file=sys.stderr)
         return 2

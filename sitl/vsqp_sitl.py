@@ -120,6 +120,7 @@ class SitlConfig:
     deck_alt_m: float = 5.0
     duration_s: float | None = None
     max_episode_s: float = 3600.0
+    stream_rates_hz: dict[str, float] | None = None  # per-message default rates, e.g. {ATTITUDE: 4}
 
     def __post_init__(self) -> None:
         if self.model not in (4, 6):
@@ -135,6 +136,11 @@ class SitlConfig:
             raise SitlConfigError(f"--start must be airborne or deck, got {self.start!r}")
         if not self.out and not self.master:
             raise SitlConfigError("no link: give --out or --master")
+        for name, hz in (self.stream_rates_hz or {}).items():
+            if name not in DEFAULT_RATES_HZ or not (isinstance(hz, int | float) and 0 <= hz <= MAX_RATE_HZ):
+                raise SitlConfigError(
+                    f"stream_rates_hz: {name}: need one of {sorted(DEFAULT_RATES_HZ)} at 0-{MAX_RATE_HZ:g} Hz"
+                )
 
 
 def load_sitl_config(path: str | Path, **overrides: Any) -> SitlConfig:
@@ -250,7 +256,9 @@ class Link:
             self.ship.signing.link_id = link_id
             self.ship.signing.timestamp = self.vehicle.signing.timestamp
         # per-link stream intervals (s) and next due times (sim s)
-        self.interval_s = {name: (1.0 / hz if hz > 0 else 0.0) for name, hz in DEFAULT_RATES_HZ.items()}
+        rates = {**DEFAULT_RATES_HZ, **(sim.cfg.stream_rates_hz or {})}
+        self.default_hz = rates
+        self.interval_s = {name: (1.0 / hz if hz > 0 else 0.0) for name, hz in rates.items()}
         self.next_due_s = {name: 0.0 for name in DEFAULT_RATES_HZ}
         self.ship_next_s = {"HEARTBEAT": 0.0, "GLOBAL_POSITION_INT": 0.0, "ATTITUDE": 0.0}
         self.next_any_s = 0.0  # earliest due time of any stream on this link
@@ -508,7 +516,7 @@ class Sitl:
         if interval_us == -1:
             link.interval_s[name] = 0.0
         elif interval_us == 0:
-            hz = DEFAULT_RATES_HZ.get(name, 0.0)
+            hz = link.default_hz.get(name, 0.0)
             link.interval_s[name] = 1.0 / hz if hz > 0 else 0.0
         elif interval_us > 0:
             link.interval_s[name] = max(interval_us * 1e-6, 1.0 / MAX_RATE_HZ)

@@ -97,6 +97,7 @@ class World:
         self.veh = [np.array(veh_pos, float), np.zeros(3), np.zeros(3)]
         self.pad = [np.array(pad_pos, float), np.zeros(3)]
         self.mode, self.armed = GUIDED, True
+        self.landed_state = mavlink.MAV_LANDED_STATE_IN_AIR
         self.vehicle_alive = self.ship_alive = True
 
     def feed(self, m):
@@ -119,6 +120,8 @@ class World:
         if self.vehicle_alive:
             if round(self.t * 20) % 20 == 0:
                 self.feed(heartbeat(self.mode, self.armed))
+            if round(self.t * 20) % 4 == 0:
+                self.feed(Msg("EXTENDED_SYS_STATE", vtol_state=3, landed_state=self.landed_state))
             for m in vehicle_msgs(self.t, *self.veh):
                 self.feed(m)
         if self.ship_alive and round(self.t * 20) % 2 == 0:
@@ -196,6 +199,17 @@ def test_gates_then_landing_with_setpoints():
     assert comp.supervisor.phase == Phase.LANDING
     assert out.setpoints and all(np.all(np.isfinite(a)) for _, a in out.setpoints)
     assert "Companion: gates passed" in out.texts
+
+
+def test_gates_verify_stream_rates():
+    comp, out = make(gate_timeout_s=3.0)
+    world = World(comp)
+    world.start()
+    for _ in range(80):  # vehicle state at 5 Hz only: the 20 Hz streams are not honoured
+        world.step(0.05)
+        if round(world.t * 20) % 4:
+            comp.arrivals["LOCAL_POSITION_NED"].pop()
+    assert comp.outcome == "aborted" and "LOCAL_POSITION_NED at 20 Hz" in comp.reason
 
 
 def test_gate_timeout_names_what_is_missing():

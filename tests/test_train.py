@@ -45,7 +45,7 @@ def test_run_directory_has_everything(trained):
     assert any((out / "tb").iterdir())
     assert any((out / "checkpoints").glob("model_*_steps.zip"))
     summary = json.loads((out / "eval.json").read_text())
-    assert summary["steps"] >= 1024 and summary["evaluations"][0]["episodes"] == 4
+    assert summary["steps"] >= 1024 + 512 and summary["evaluations"][0]["episodes"] == 4  # both stages ran
     resolved = train.load_train_config(out / "config.yaml")
     assert resolved.run.seed == 3 and resolved.env.reward.landing_bonus == 5.0
 
@@ -108,6 +108,9 @@ def test_config_errors_name_the_key_and_file(tmp_path, capsys):
     bad.write_text(yaml.safe_dump({**TINY, "env": {"reward": {"k9": 1}}}))
     assert train.main(["--config", str(bad)]) == 2
     assert "k9" in capsys.readouterr().err
+    bad.write_text(yaml.safe_dump({**TINY, "run": {"stages": [{"timesteps": 5, "reward": {"k_bad": 1}}]}}))
+    assert train.main(["--config", str(bad)]) == 2
+    assert "k_bad" in capsys.readouterr().err
     bad.write_text("env: [1, 2\n")
     assert train.main(["--config", str(bad)]) == 2
     assert "not valid YAML" in capsys.readouterr().err

@@ -277,6 +277,17 @@ def run(
         reset_num_timesteps=resume is None,
         tb_log_name="ppo",
     )
+    for i, stage in enumerate(cfg.run.stages):
+        reward = replace(cfg.env.reward, **stage.reward)
+        venv.core.cfg = replace(venv.core.cfg, reward=reward)
+        print(f"stage {i + 2}: {stage.timesteps:,} more steps, reward {stage.reward}", flush=True)
+        model.learn(
+            total_timesteps=stage.timesteps,
+            callback=callbacks,
+            progress_bar=progress_bar,
+            reset_num_timesteps=False,
+            tb_log_name="ppo",
+        )
     wall_s = time.perf_counter() - t0
     steps = model.num_timesteps - start_steps
     model.save(str(out / "model.zip"))

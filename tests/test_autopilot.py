@@ -1,0 +1,96 @@
+"""The emulated autopilot without sockets: modes, arming, targets, contact, wind, noise."""
+
+import numpy as np
+import pytest
+
+from sitl.autopilot import ACCEL_ONLY_MASK, MODES, Autopilot, Params
+from sitl.vsqp_sitl import SitlConfig, SitlConfigError, make_ship
+from tests.sitl_harness import mavlink
+
+OK = mavlink.MAV_RESULT_ACCEPTED
+
+
+def autopilot(start="airborne", ship="paper", **kw):
+    return Autopilot(make_ship(ship, 600, 0), physics_dt_s=0.01, start=start, **kw)
+
+
+def test_accel_only_mask_is_0x0c3f():
+    assert ACCEL_ONLY_MASK == 0x0C3F
+
+
+def test_land_mode_descends_at_land_speed_and_disarms_on_the_deck():
+    ap = autopilot()
+    assert ap.land() == OK
+    ap.step(8.0)
+    assert ap.vel_ned_m_s[2] == pytest.approx(0.5, abs=0.05)
+    ap.step(40.0)
+    assert ap.on_deck and not ap.armed and ap.touchdown is not None
+    assert any("Touchdown" in t or "Crash" in t for _, t in ap.events)
+
+
+def test_hard_impact_is_a_crash():
+    ap = autopilot(ship="seastate:2")
+    ap.set_position_target(ACCEL_ONLY_MASK, mavlink.MAV_FRAME_LOCAL_NED, (0, 0, 0), (0, 0, 0), (0, 0, 2.5))
+    for _ in range(60):
+        ap.set_position_target(ACCEL_ONLY_MASK, mavlink.MAV_FRAME_LOCAL_NED, (0, 0, 0), (0, 0, 0), (0, 0, 2.5))
+        ap.step(0.1)
+        if ap.touchdown:
+            break
+    assert ap.touchdown.crashed and ap.touchdown.impact_m_s > 0.5 and not ap.armed
+
+
+def test_targets_rejected_when_absurd_or_wrong_frame():
+    ap = autopilot()
+    frame = mavlink.MAV_FRAME_LOCAL_NED
+    assert ap.set_position_target(ACCEL_ONLY_MASK, frame, (0, 0, 0), (0, 0, 0), (1.0, 0, 0))
+    assert not ap.set_position_target(ACCEL_ONLY_MASK, frame, (0, 0, 0), (0, 0, 0), (float("nan"), 0, 0))
+    assert not ap.set_position_target(ACCEL_ONLY_MASK, frame, (0, 0, 0), (0, 0, 0), (1e6, 0, 0))
+    assert not ap.set_position_target(ACCEL_ONLY_MASK, mavlink.MAV_FRAME_BODY_NED, (0, 0, 0), (0, 0, 0), (1, 0, 0))
+
+
+def test_velocity_and_position_targets_are_tracked():
+    ap = autopilot()
+    vel_only = 0x0FFF & ~(
+        mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
+        | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
+        | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+    )
+    for _ in range(50):
+        ap.set_position_target(vel_only, mavlink.MAV_FRAME_LOCAL_NED, (0, 0, 0), (1.0, 0, 0), (0, 0, 0))
+        ap.step(0.1)
+    assert ap.vel_ned_m_s[0] == pytest.approx(1.0, abs=0.05)
+    pos_only = 0x0FFF & ~(
+        mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE
+        | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+        | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
+    )
+    for _ in range(200):
+        ap.set_position_target(pos_only, mavlink.MAV_FRAME_LOCAL_NED, (3.0, -2.0, -8.0), (0, 0, 0), (0, 0, 0))
+        ap.step(0.1)
+    np.testing.assert_allclose(ap.pos_ned_m, [3.0, -2.0, -8.0], atol=0.05)
+
+
+def test_wind_gusts_disturb_and_noise_is_only_in_reports():
+    calm, windy = autopilot(), autopilot(params=Params())
+    windy.params.set("SIM_WIND_SPD", 1.0)
+    calm.set_mode(MODES["LOITER"])
+    windy.set_mode(MODES["LOITER"])
+    calm.step(20.0)
+    windy.step(20.0)
+    assert np.linalg.norm(calm.vel_ned_m_s) < 0.01
+    assert np.linalg.norm(windy.vel_ned_m_s - calm.vel_ned_m_s) > 0.01
+
+
+def test_params_refuse_bad_values_and_read_only():
+    p = Params()
+    assert not p.set("GUID_TIMEOUT", float("nan")) and not p.set("GUID_TIMEOUT", 1e6)
+    assert not p.set("SIM_SPEEDUP", 5.0) and not p.set("NOPE", 1.0)
+    assert p.set("LAND_SPEED", 30.0) and p["LAND_SPEED"] == 30.0
+
+
+def test_sitl_config_checks():
+    with pytest.raises(SitlConfigError, match="stream_rates_hz"):
+        SitlConfig(stream_rates_hz={"FOO": 1.0})
+    with pytest.raises(SitlConfigError, match="multiple of the 10 Hz"):
+        SitlConfig(physics_hz=95)
+    assert SitlConfig(stream_rates_hz={"ATTITUDE": 4.0}).stream_rates_hz["ATTITUDE"] == 4.0

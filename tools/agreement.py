@@ -1,0 +1,110 @@
+"""SITL loop against the offline evaluation on the same ship record.
+
+Runs ``--episodes`` landings of ``vsqp-companion`` (in this process) against
+``sitl/vsqp_sitl.py --ship csv:RECORD --seed i`` (6th-order model, MAVLink over loopback,
+faster than real time), and ``vsqp-eval`` (4th-order model, no transport) on the same
+record with the same number of episodes, and prints both summaries and the gap in mean
+``v_rel_z`` (target: within 0.05 m/s).
+
+    python -m tools.agreement [--record runs/ship/usv.csv] [--episodes 50] [--guidance ppo]
+        [--speedup 50] [--json docs/agreement.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from companion.app import CompanionConfig
+from companion.cli import run as fly
+from training.evaluate import run_episodes, scenario_config, summarise
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def sitl_episode(record: Path, seed: int, guidance: str, speedup: float) -> dict:
+    port = free_port()
+    sitl = subprocess.Popen(
+        [
+            sys.executable,
+            str(REPO / "sitl" / "vsqp_sitl.py"),
+            "--out",
+            f"udp:127.0.0.1:{port}",
+            "--ship",
+            f"csv:{record}",
+            "--seed",
+            str(seed),
+            "--speedup",
+            str(speedup),
+        ],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        return fly(
+            CompanionConfig(guidance=guidance),
+            f"udp:127.0.0.1:{port}",
+            None,
+            None,
+            None,
+            None,
+            wall_timeout_s=120,
+            quiet=True,
+        )
+    finally:
+        sitl.terminate()
+        sitl.wait(timeout=10)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--record", type=Path, default=REPO / "runs" / "ship" / "usv.csv")
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--guidance", default="ppo")
+    p.add_argument("--speedup", type=float, default=50.0)
+    p.add_argument("--json", type=Path)
+    args = p.parse_args(argv)
+    t0 = time.perf_counter()
+    loop = []
+    for i in range(args.episodes):
+        s = sitl_episode(args.record, i, args.guidance, args.speedup)
+        loop.append(s)
+        print(f"SITL episode {i:3d}: {s['outcome']:<9} v_rel_z {s['v_rel_z']}  v_dz {s['v_dz']}", flush=True)
+    infos = [
+        {
+            "outcome": s["outcome"],
+            **{k: (s[k] if s[k] is not None else float("nan")) for k in ("v_dz", "v_rel_z", "d_xy", "ttc")},
+        }
+        for s in loop
+    ]
+    sitl_summary = summarise(infos, guidance=args.guidance, scenario=f"csv:{args.record} (SITL loop)")
+    offline, _ = run_episodes(args.guidance, scenario_config(f"csv:{args.record}"), args.episodes, 0)
+    eval_summary = summarise(offline, guidance=args.guidance, scenario=f"csv:{args.record} (vsqp-eval)")
+    gap = None
+    if sitl_summary["v_rel_z"]["mean"] is not None and eval_summary["v_rel_z"]["mean"] is not None:
+        gap = sitl_summary["v_rel_z"]["mean"] - eval_summary["v_rel_z"]["mean"]
+    for name, s in (("SITL loop", sitl_summary), ("vsqp-eval", eval_summary)):
+        print(
+            f"{name:<10} success {100 * s['success_rate']:5.1f} %  mean v_rel_z {s['v_rel_z']['mean']}  "
+            f"mean v_dz {s['v_dz']['mean']}  mean ttc {s['ttc']['mean']}"
+        )
+    print(f"gap in mean v_rel_z (SITL - eval): {gap}  ({time.perf_counter() - t0:.0f} s)")
+    if args.json:
+        args.json.write_text(json.dumps({"sitl": sitl_summary, "eval": eval_summary, "gap_v_rel_z": gap}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
