@@ -87,6 +87,7 @@ def run(
     summary_json: Path | None,
     wall_timeout_s: float = 600.0,
     quiet: bool = False,
+    plot: Path | None = None,
 ) -> dict:
     policy = None
     if cfg.guidance == "ppo":
