@@ -21,7 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink import mavutil
 
-from companion.estimator import ShipEstimator, VehicleClock, VehicleEstimator
+from companion.estimator import ClockOffset, ShipEstimator, VehicleClock, VehicleEstimator
 from companion.guidance import GuidanceLaw, Kinematics, PidRel
 from companion.observation import ACCEL_LIMIT_NED_M_S2
 from companion.supervisor import Limits, Phase, Supervisor, Verdict
@@ -81,6 +81,7 @@ class Companion:
         self.clock = VehicleClock()
         self.vehicle = VehicleEstimator()
         self.ship = ShipEstimator()
+        self.ship_clock = ClockOffset()
         self.supervisor = Supervisor(cfg.limits)
         self.hold_law = PidRel(1, descent_max_m_s=0.0)  # holds height and centres over the pad
         self.mode: int | None = None
@@ -166,8 +167,14 @@ class Companion:
             if msg.type == mavlink.MAV_TYPE_SURFACE_BOAT:
                 self.seen["ship_heartbeat"] = now
         elif mtype == "GLOBAL_POSITION_INT":
+            # stamped by the beacon's clock mapped onto vehicle time, not by arrival
+            stamp = self.ship_clock.to_local(msg.time_boot_ms / 1000.0, now)
             ok = self.ship.on_global_position(
-                now, msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
+                min(stamp, now),
+                msg.lat / 1e7,
+                msg.lon / 1e7,
+                msg.alt / 1000.0,
+                (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0),
             )
             if ok:
                 self.seen["ship_position"] = now
@@ -257,6 +264,20 @@ class Companion:
             return
         if phase == Phase.TOUCHDOWN:
             self._finish("landed" if self._soft() else "crashed", "touchdown")
+            return
+        if (
+            phase == Phase.LANDING
+            and self.touchdown is None
+            and self.last_sample is not None
+            and self.last_height_m < 0.5
+            and (not self.armed or self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND)
+        ):
+            # the autopilot saw the contact first (landed state, or a crash disarm): a touchdown, not a mode loss
+            s = self.last_sample
+            start = self.guidance_start_s if self.guidance_start_s is not None else s["t"]
+            self.touchdown = Touchdown(s["t"], s["v_dz"], s["v_rel_z"], s["d_xy"], s["t"] - start)
+        if phase == Phase.LANDING and self.touchdown is not None:
+            self._touchdown(now)
             return
         k = self.kinematics(now)
         rel = None if k is None else (k.vehicle_pos_ned_m - k.pad_pos_ned_m)[0]

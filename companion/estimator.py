@@ -28,31 +28,83 @@ GRAVITY_M_S2 = 9.80665
 class VehicleClock:
     """Vehicle time from ``time_boot_ms`` and the local monotonic clock.
 
-    ``sync(boot_s, mono_s)`` on every vehicle message; ``now(mono_s)`` extrapolates with
-    ``speedup`` simulated seconds per wall second. Never runs backwards.
+    ``sync(boot_s, mono_s)`` on every vehicle message. The clock runs at ``speedup``
+    (the SITL's ``SIM_SPEEDUP``, 1 on a real autopilot) until a wall second of messages
+    is in, then at the rate measured over the last few seconds (a SITL that cannot keep
+    its speed-up runs slower than it says). ``now(mono_s)`` is ``mono_s * rate + c`` with ``c`` the
+    largest ``boot - mono * rate`` of the recent messages: arrival delays only make it
+    smaller, so the largest is the delay-free one, and the jitter of arrivals (which a
+    speed-up multiplies) stays out. Never runs backwards.
     """
+
+    WINDOW = 60
+    MIN_SPAN_S = 1.0  # wall seconds of messages before the measured rate is trusted
 
     def __init__(self, speedup: float = 1.0):
         self.speedup = speedup
-        self._boot_s: float | None = None
-        self._mono_s = 0.0
+        self._samples: list[tuple[float, float]] = []  # (mono, boot)
+        self._history: list[tuple[float, float]] = []  # sparse, for the rate
         self._last = -math.inf
+        self._rate = speedup
+        self._offset: float | None = None
 
     @property
     def synced(self) -> bool:
-        return self._boot_s is not None
+        return bool(self._samples)
+
+    @property
+    def rate(self) -> float:
+        return self._rate
 
     def sync(self, boot_s: float, mono_s: float) -> None:
-        if self._boot_s is not None and boot_s + 5.0 < self._boot_s:
-            self._last = -math.inf  # the autopilot rebooted: start over
-        self._boot_s, self._mono_s = boot_s, mono_s
+        if self._samples and boot_s + 5.0 < self._samples[-1][1]:
+            self._samples.clear()  # the autopilot rebooted: start over
+            self._history.clear()
+            self._last = -math.inf
+        self._samples.append((mono_s, boot_s))
+        if len(self._samples) > self.WINDOW:
+            self._samples.pop(0)
+        if not self._history or mono_s - self._history[-1][0] >= 0.1:
+            self._history.append((mono_s, boot_s))
+            if len(self._history) > 50:
+                self._history.pop(0)
+        (m0, b0), (m1, b1) = self._history[0], self._history[-1]
+        measured = (b1 - b0) / (m1 - m0) if m1 - m0 >= self.MIN_SPAN_S else None
+        self._rate = measured if measured and measured > 0 else self.speedup
+        self._offset = max(b - m * self._rate for m, b in self._samples)
 
     def now(self, mono_s: float) -> float:
-        if self._boot_s is None:
+        if self._offset is None:
             return math.nan
-        t = self._boot_s + (mono_s - self._mono_s) * self.speedup
+        t = mono_s * self._rate + self._offset
         self._last = max(self._last, t)
         return self._last
+
+
+class ClockOffset:
+    """Maps another system's timestamps (the beacon's ``time_boot_ms``) onto vehicle time.
+
+    The offset is the smallest ``arrival - stamp`` over the last ``window`` messages:
+    transport delay only ever adds, so the minimum is the delay-free offset, and stamped
+    samples carry none of the arrival jitter (which a SITL's speed-up multiplies).
+    A stamp that runs backwards (the other system rebooted) restarts the estimate.
+    """
+
+    def __init__(self, window: int = 100):
+        self.window = window
+        self._diffs: list[float] = []
+        self._last_stamp = -math.inf
+
+    def to_local(self, stamp_s: float, arrival_s: float) -> float:
+        if not finite(stamp_s, arrival_s):
+            return arrival_s
+        if stamp_s + 1.0 < self._last_stamp:
+            self._diffs.clear()
+        self._last_stamp = stamp_s
+        self._diffs.append(arrival_s - stamp_s)
+        if len(self._diffs) > self.window:
+            self._diffs.pop(0)
+        return stamp_s + min(self._diffs)
 
 
 def ned_from_body(roll: float, pitch: float, yaw: float) -> np.ndarray:

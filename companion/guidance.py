@@ -15,6 +15,14 @@ pid-abs     the paper's PID_abs benchmark: position tracking only. A P loop on t
             position error to the pad makes a velocity command (descent added), a
             PI loop tracks it on the vehicle's *own* velocity: it never sees the
             pad's velocity, only where the pad is.
+==========  =========================================================================
+
+Gains: chosen by ``python -m tools.tune_baselines``, a grid search (36 candidates per law)
+on the training ship distribution only (the paper's model and sea states 2-5, never the
+measured records), ranked by success rate, then mean impact speed. The horizontal PD
+(1.0 s^-2, 1.6 s^-1) is critically damped on the 4th-order vehicle model.
+
+==========  =========================================================================
 ppo         a trained policy file (``companion.policy``): builds the observation its
             layout names, runs the numpy actor, scales the action.
 ==========  =========================================================================
@@ -59,10 +67,10 @@ class PidRel:
     """PID_rel: descend at a rate relative to the pad that shrinks with height."""
 
     n: int
-    descent_max_m_s: float = 1.0  # relative descent rate far from the pad
-    descent_gain_1_s: float = 0.4  # rate = min(max, gain * height)
-    kp_vz_1_s: float = 2.0
-    ki_vz_1_s2: float = 0.5
+    descent_max_m_s: float = 1.5  # relative descent rate far from the pad
+    descent_gain_1_s: float = 0.2  # rate = min(max, gain * height)
+    kp_vz_1_s: float = 3.0
+    ki_vz_1_s2: float = 0.0
     kp_xy_1_s2: float = 1.0
     kd_xy_1_s: float = 1.6
     name: str = "pid-rel"
@@ -92,9 +100,9 @@ class PidAbs:
 
     n: int
     descent_max_m_s: float = 1.0
-    descent_gain_1_s: float = 0.4
+    descent_gain_1_s: float = 0.2
     kp_pos_1_s: float = 1.0  # position error -> velocity command (horizontal)
-    kp_vel_1_s: float = 2.0  # velocity error -> acceleration
+    kp_vel_1_s: float = 3.0  # velocity error -> acceleration
     ki_vel_1_s2: float = 0.5
     name: str = "pid-abs"
 

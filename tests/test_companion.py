@@ -307,3 +307,30 @@ def test_touchdown_ends_with_summary_and_disarm():
     assert s["outcome"] == "landed" and s["v_rel_z"] == pytest.approx(0.3, abs=0.02)
     assert any(c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and p[0] == 0 for c, p in out.commands)
     assert np.allclose(out.setpoints[-1][1], 0.0)  # the persistent acceleration target cancelled
+
+
+def test_vehicle_clock_ignores_arrival_jitter_and_measures_the_rate():
+    from companion.estimator import VehicleClock
+
+    rng = np.random.default_rng(0)
+    clock = VehicleClock(speedup=50.0)  # the SITL says 50x but only manages 40x
+    for k in range(3000):  # 60 s of vehicle time, 1.5 s of wall time
+        boot = 0.02 * k  # a message every 20 ms of vehicle time
+        arrival = boot / 40.0 + rng.exponential(0.002)  # wall seconds, delayed 0-10 ms
+        clock.sync(boot, arrival)
+    assert clock.rate == pytest.approx(40.0, rel=0.02)
+    mono = 2999 * 0.02 / 40.0 + 0.001
+    assert clock.now(mono) == pytest.approx(2999 * 0.02 + 0.04, abs=0.03)  # jitter x 40 would be 0.4 s
+
+
+def test_beacon_stamps_mapped_onto_vehicle_time():
+    from companion.estimator import ClockOffset
+
+    rng = np.random.default_rng(1)
+    off = ClockOffset()
+    errors = []
+    for k in range(200):
+        stamp = 100.0 + 0.1 * k  # the beacon's own clock: 100 s ahead
+        arrival = 0.1 * k + rng.exponential(0.05)
+        errors.append(off.to_local(stamp, arrival) - 0.1 * k)
+    assert max(abs(e) for e in errors[50:]) < 0.02

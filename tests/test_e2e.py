@@ -112,18 +112,22 @@ def impact_from_sitl(f):
     return None if note is None else float(note.text.split("impact")[1].split("m/s")[0])
 
 
-@pytest.mark.parametrize("guidance", ["pid-rel", "pid-abs"])
+@pytest.mark.parametrize("guidance", ["ppo", "pid-rel", "pid-abs"])
 def test_landing_on_the_paper_ship(flight, guidance):
     f = flight(("--speedup", "10", "--ship", "paper", "--seed", "3"), ("--guidance", guidance))
     rc, s, out = f.finish()
     assert s["outcome"] in ("landed", "crashed"), (s, out)
     assert rc == (0 if s["outcome"] == "landed" else 1)
+    sitl_impact = impact_from_sitl(f)  # the autopilot's own contact report agrees with the companion's
+    if sitl_impact is not None:
+        assert abs(sitl_impact - s["v_rel_z"]) < 0.35
     assert s["v_rel_z"] is not None and 0 <= s["v_rel_z"] < 5 and s["ttc"] > 2
     assert s["guidance"] == guidance
 
 
-def test_landing_on_a_measured_record(flight, usv_record_csv):
-    f = flight(("--speedup", "10", "--ship", f"csv:{usv_record_csv}"), ("--guidance", "pid-rel"))
+@pytest.mark.parametrize("guidance", ["ppo", "pid-rel"])
+def test_landing_on_a_measured_record(flight, usv_record_csv, guidance):
+    f = flight(("--speedup", "10", "--ship", f"csv:{usv_record_csv}"), ("--guidance", guidance))
     rc, s, out = f.finish()
     assert s["outcome"] in ("landed", "crashed"), (s, out)
 

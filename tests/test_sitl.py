@@ -241,3 +241,76 @@ def test_bad_options_give_a_clear_error(tmp_path):
     )
     assert r.returncode == 2 and "multiple of the 10 Hz" in r.stderr
     assert os.path.exists(REPO / "sitl" / "vsqp_sitl.py")
+
+
+def test_master_listen_endpoint_and_tlog(tmp_path):
+    import subprocess
+    import sys
+
+    from pymavlink import mavutil
+
+    from tests.conftest import REPO
+    from tests.sitl_harness import free_udp_port
+
+    port = free_udp_port()
+    tlog = tmp_path / "sitl.tlog"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "sitl/vsqp_sitl.py",
+            "--master",
+            f"udpin:127.0.0.1:{port}",
+            "--speedup",
+            "5",
+            "--tlog",
+            str(tlog),
+        ],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+    )
+    client = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
+    try:
+        hb = None
+        for _ in range(50):  # a listening SITL answers once it has heard from the client
+            client.mav.heartbeat_send(6, 8, 0, 0, 0)
+            hb = wait_for(client, is_("HEARTBEAT"), 0.5)
+            if hb is not None:
+                break
+        assert hb is not None
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        client.close()
+    log = mavutil.mavlink_connection(str(tlog))
+    types = set()
+    while (m := log.recv_match()) is not None:
+        types.add(m.get_type())
+    assert {"HEARTBEAT", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"} <= types
+
+
+def test_signed_link_accepts_signed_and_ignores_unsigned(tmp_path):
+    from tests.sitl_harness import free_udp_port
+
+    keyfile = tmp_path / "key.txt"
+    keyfile.write_text("correct horse battery staple\n")
+    import hashlib
+
+    key = hashlib.sha256(b"correct horse battery staple").digest()
+    port = free_udp_port()
+    with running_sitl("--speedup", "5", "--signing-key", str(keyfile), port=port, key=key) as (_, c):
+        assert set_mode(c, "LOITER").result == mavlink.MAV_RESULT_ACCEPTED  # signed command taken
+    port = free_udp_port()
+    with running_sitl("--speedup", "5", "--signing-key", str(keyfile), port=port, key=None) as (_, c):
+        # unsigned client: it can read the signed stream, but its command is refused (no ACK)
+        assert (
+            command(c, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 5, timeout_s=3) is None
+        )
+
+
+def test_set_mode_message_changes_mode():
+    with running_sitl("--speedup", "5") as (_, c):
+        c.mav.set_mode_send(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 9)  # LAND, by the SET_MODE message
+        hb = wait_for(c, lambda m: is_("HEARTBEAT")(m) and m.custom_mode == 9, 10)
+        assert hb is not None
+        state = wait_for(c, lambda m: is_("EXTENDED_SYS_STATE")(m) and m.landed_state == 4, 5)  # LANDING
+        assert state is not None

@@ -24,6 +24,7 @@ TINY = {
         "checkpoint_every": 512,
         "eval_episodes": 4,
         "eval_scenarios": ["paper"],
+        "stages": [{"timesteps": 512, "reward": {"near_deck_k": 1.0}}],
     },
 }
 

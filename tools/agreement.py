@@ -33,7 +33,7 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def sitl_episode(record: Path, seed: int, guidance: str, speedup: float) -> dict:
+def sitl_episode(record: Path, seed: int, guidance: str, speedup: float, extra: tuple[str, ...] = ()) -> dict:
     port = free_port()
     sitl = subprocess.Popen(
         [
@@ -75,11 +75,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--guidance", default="ppo")
     p.add_argument("--speedup", type=float, default=50.0)
     p.add_argument("--json", type=Path)
+    p.add_argument("--model", type=int, choices=(4, 6), default=6, help="the SITL's vehicle model order")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     loop = []
     for i in range(args.episodes):
-        s = sitl_episode(args.record, i, args.guidance, args.speedup)
+        s = sitl_episode(args.record, i, args.guidance, args.speedup, ("--model", str(args.model)))
         loop.append(s)
         print(f"SITL episode {i:3d}: {s['outcome']:<9} v_rel_z {s['v_rel_z']}  v_dz {s['v_dz']}", flush=True)
     infos = [

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -51,8 +52,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--records", type=Path, default=Path("runs/ship"))
-    p.add_argument("--train-run", type=Path, default=Path("runs/default"))
+    p.add_argument(
+        "--train-run",
+        type=Path,
+        nargs="+",
+        default=[Path("runs/default")],
+        help="the training run directories of the policy, in order (their costs add up)",
+    )
     p.add_argument("--out", type=Path, default=Path("docs"))
+    p.add_argument("--studies", type=Path, default=Path("runs/studies"), help="vsqp-study output folders")
     args = p.parse_args(argv)
 
     scenarios = [("paper", "(a) the paper's test case (Eq. 19)")]
@@ -105,17 +113,49 @@ def main(argv: list[str] | None = None) -> int:
             f"![ppo trajectories](results/{tag}_ppo/trajectories.png)",
             f"![pid-rel trajectories](results/{tag}_pid-rel/trajectories.png)",
         ]
-    cost = args.train_run / "eval.json"
-    if cost.exists():
-        c = json.loads(cost.read_text())
+    runs = [json.loads((r / "eval.json").read_text()) for r in args.train_run if (r / "eval.json").exists()]
+    if runs:
+        steps = sum(r["steps_this_run"] for r in runs)
+        wall = sum(r["wall_s"] for r in runs)
+        parts = " + ".join(f"{r['steps_this_run']:,} steps in {r['wall_s']:.0f} s" for r in runs)
         lines += [
             "",
             "## Training cost",
             "",
-            f"{c['steps']:,} env steps in {c['wall_s']:.0f} s wall ({c['steps_per_s']:,.0f} steps/s) on this "
-            f"2-core machine; `vsqp-train --config training/configs/default.yaml` (config digest "
-            f"`{c['config_digest'][:12]}`).",
+            f"{steps:,} env steps in {wall:.0f} s wall ({steps / wall:,.0f} steps/s) on this 2-core machine "
+            f"({parts}; run directories {', '.join(str(r) for r in args.train_run)}). "
+            "Reproduce from scratch: `vsqp-train --config training/configs/default.yaml --out runs/default`.",
         ]
+    agreement = args.out / "agreement.json"
+    if agreement.exists():
+        a = json.loads(agreement.read_text())
+        lines += [
+            "",
+            "## SITL loop against the offline evaluation",
+            "",
+            "`python -m tools.agreement --record runs/ship/usv.csv --episodes 50 --speedup 50 "
+            "--json docs/agreement.json`: the companion over MAVLink against the SITL (6th-order model), "
+            "and `vsqp-eval` (4th-order model) on the same record.",
+            "",
+            "| loop | success | mean v_rel_z | mean v_dz | mean ttc |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        for name, key in (("SITL + companion", "sitl"), ("vsqp-eval", "eval")):
+            x = a[key]
+            lines.append(
+                f"| {name} | {100 * x['success_rate']:.1f} % | {fmt(x['v_rel_z']['mean'])} | "
+                f"{fmt(x['v_dz']['mean'])} | {fmt(x['ttc']['mean'])} |"
+            )
+        lines += ["", f"Gap in mean v_rel_z (SITL - eval): {a['gap_v_rel_z']:+.3f} m/s."]
+    for study_dir in sorted(args.studies.glob("*")) if args.studies.exists() else []:
+        table_md = study_dir / "table.md"
+        if not table_md.exists():
+            continue
+        lines += ["", f"## Study `{study_dir.name}`", "", table_md.read_text().strip()]
+        if (study_dir / "box.png").exists():
+            fig_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copy(study_dir / "box.png", fig_dir / f"study_{study_dir.name}.png")
+            lines += ["", f"![study {study_dir.name}](results/study_{study_dir.name}.png)"]
     (args.out / "results.json").write_text(json.dumps(all_summaries, indent=2))
     (args.out / "results.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out / 'results.md'}")

@@ -201,10 +201,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path)
     p.add_argument("--workers", type=int)
     p.add_argument("--total-timesteps", type=int)
+    p.add_argument("--seeds", help="comma-separated seeds, overriding the study's")
     args = p.parse_args(argv)
     try:
         study = load_study(args.study)
-    except ConfigError as exc:
+        if args.seeds:
+            study = replace(study, seeds=tuple(int(x) for x in args.seeds.split(",")))
+    except (ConfigError, ValueError) as exc:
         print(f"vsqp-study: {exc}", file=sys.stderr)
         return 2
     out = args.out or Path("runs") / "studies" / study.name

@@ -84,6 +84,23 @@ def main(argv: list[str] | None = None) -> int:
             ship,
             t,
         )
+        feed(
+            mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_MC, mavlink.MAV_LANDED_STATE_IN_AIR),
+            enc,
+            t,
+        )
+        # the 20 Hz streams the companion asks for: an untimed sample half a step earlier
+        half = max(int((t - 0.05) * 1000), 0)
+        p_half, v_half = world(t - 0.05)
+        feed(mavlink.MAVLink_local_position_ned_message(half, *p_half, *v_half), enc, t - 0.05)
+        feed(mavlink.MAVLink_attitude_message(half, 0.01, -0.02, 0.0, 0, 0, 0), enc, t - 0.05)
+        feed(
+            mavlink.MAVLink_highres_imu_message(
+                half * 1000, 0.1, 0.0, -9.8, 0, 0, 0, 0, 0, 0, 1000, 0, 0, 20, 0x1FFF, 0
+            ),
+            enc,
+            t - 0.05,
+        )
         feed(mavlink.MAVLink_attitude_message(tb, 0.01, -0.02, 0.0, 0, 0, 0), enc, t)
         feed(
             mavlink.MAVLink_highres_imu_message(tb * 1000, 0.1, 0.0, -9.8, 0, 0, 0, 0, 0, 0, 1000, 0, 0, 20, 0x1FFF, 0),
