@@ -126,27 +126,37 @@ def main(argv: list[str] | None = None) -> int:
             f"({parts}; run directories {', '.join(str(r) for r in args.train_run)}). "
             "Reproduce from scratch: `vsqp-train --config training/configs/default.yaml --out runs/default`.",
         ]
-    agreement = args.out / "agreement.json"
-    if agreement.exists():
-        a = json.loads(agreement.read_text())
+    rows = [
+        (f, json.loads(f.read_text()))
+        for f in (args.out / "agreement.json", args.out / "agreement_x50.json")
+        if f.exists()
+    ]
+    if rows:
         lines += [
             "",
             "## SITL loop against the offline evaluation",
             "",
-            "`python -m tools.agreement --record runs/ship/usv.csv --episodes 50 --speedup 50 "
-            "--json docs/agreement.json`: the companion over MAVLink against the SITL (6th-order model), "
-            "and `vsqp-eval` (4th-order model) on the same record.",
+            "`python -m tools.agreement --record runs/ship/usv.csv --episodes 50 --speedup K --json FILE`: the "
+            "companion over MAVLink against the SITL (6th-order model, 100 Hz physics), and `vsqp-eval` "
+            "(4th-order model) on the same record, 50 episodes each.",
             "",
-            "| loop | success | mean v_rel_z | mean v_dz | mean ttc |",
-            "|---|---:|---:|---:|---:|",
+            "| file | loop | success | mean v_rel_z | mean v_dz | mean ttc | gap in mean v_rel_z |",
+            "|---|---|---:|---:|---:|---:|---:|",
         ]
-        for name, key in (("SITL + companion", "sitl"), ("vsqp-eval", "eval")):
-            x = a[key]
-            lines.append(
-                f"| {name} | {100 * x['success_rate']:.1f} % | {fmt(x['v_rel_z']['mean'])} | "
-                f"{fmt(x['v_dz']['mean'])} | {fmt(x['ttc']['mean'])} |"
-            )
-        lines += ["", f"Gap in mean v_rel_z (SITL - eval): {a['gap_v_rel_z']:+.3f} m/s."]
+        for f, a in rows:
+            for name, key in (("SITL + companion", "sitl"), ("vsqp-eval", "eval")):
+                x = a[key]
+                gap = f"{a['gap_v_rel_z']:+.3f}" if key == "sitl" else ""
+                lines.append(
+                    f"| `{f.name}` | {name} | {100 * x['success_rate']:.1f} % | {fmt(x['v_rel_z']['mean'])} | "
+                    f"{fmt(x['v_dz']['mean'])} | {fmt(x['ttc']['mean'])} | {gap} |"
+                )
+        lines += [
+            "",
+            "`agreement.json` ran the SITL at `--speedup 10`, `agreement_x50.json` at `--speedup 50`: at 50x "
+            "the wall-clock jitter of two Python processes on two cores, multiplied by the speed-up, costs the "
+            "loop success (repeat runs at 50x gave gaps of +0.03 and +0.09 m/s).",
+        ]
     for study_dir in sorted(args.studies.glob("*")) if args.studies.exists() else []:
         table_md = study_dir / "table.md"
         if not table_md.exists():
