@@ -46,6 +46,28 @@ def table(summaries: dict[str, dict]) -> list[str]:
     return lines
 
 
+def target_table(all_summaries: dict[str, dict]) -> list[str]:
+    """The issue's targets for ppo, measured here: met or missed, with the figure."""
+    rows = ["| scenario | target | measured (ppo) | |", "|---|---|---:|---|"]
+
+    def row(scenario, what, value, ok):
+        rows.append(f"| `{scenario}` | {what} | {value} | {'met' if ok else '**missed**'} |")
+
+    for scenario, s in all_summaries.items():
+        ppo, pid = s["ppo"], s["pid-rel"]
+        if scenario.startswith("seastate"):
+            row(scenario, "success >= 95 %", f"{100 * ppo['success_rate']:.1f} %", ppo["success_rate"] >= 0.95)
+            ratio = (pid["v_rel_z"]["mean"] or 0) / (ppo["v_rel_z"]["mean"] or float("inf"))
+            row(scenario, "mean v_rel_z 3x lower than pid-rel", f"{ratio:.2f}x", ratio >= 3.0)
+            continue
+        row(scenario, "success >= 99 %", f"{100 * ppo['success_rate']:.1f} %", ppo["success_rate"] >= 0.99)
+        row(scenario, "mean v_dz <= 0.05 m/s", fmt(ppo["v_dz"]["mean"]), (ppo["v_dz"]["mean"] or 9) <= 0.05)
+        row(scenario, "max v_dz <= 0.15 m/s", fmt(ppo["v_dz"]["max"]), (ppo["v_dz"]["max"] or 9) <= 0.15)
+        row(scenario, "mean d_xy <= 0.05 m", fmt(ppo["d_xy"]["mean"]), (ppo["d_xy"]["mean"] or 9) <= 0.05)
+        row(scenario, "mean ttc <= 15 s", fmt(ppo["ttc"]["mean"]), (ppo["ttc"]["mean"] or 99) <= 15)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--policy", type=Path, default=Path("companion/policies/default.npz"))
@@ -166,6 +188,8 @@ def main(argv: list[str] | None = None) -> int:
             fig_dir.mkdir(parents=True, exist_ok=True)
             shutil.copy(study_dir / "box.png", fig_dir / f"study_{study_dir.name}.png")
             lines += ["", f"![study {study_dir.name}](results/study_{study_dir.name}.png)"]
+    lines[3:3] = ["", "## Against the targets", ""] + target_table(all_summaries) + [
+        "", "What was tried to get there, and what each attempt gave: [training_log.md](training_log.md).", ""]
     (args.out / "results.json").write_text(json.dumps(all_summaries, indent=2))
     (args.out / "results.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out / 'results.md'}")
