@@ -100,6 +100,7 @@ class Companion:
         self.gates_since_mono: float | None = None
         self.commanding = False
         self.status_line = ""
+        self._mono = 0.0
         self.arrivals: dict[str, deque] = {name: deque(maxlen=200) for name in STREAMS_HZ}
         self.trajectory: list[tuple[float, float, float]] = []  # landing: (t, height, vel_d)
 
@@ -249,6 +250,7 @@ class Companion:
     # --- the tick -------------------------------------------------------------------
 
     def tick(self, mono_s: float) -> None:
+        self._mono = mono_s
         now = self.clock.now(mono_s)
         phase = self.supervisor.phase
         if phase in (Phase.DONE, Phase.ABORTED):
@@ -299,8 +301,7 @@ class Companion:
             return
         if check.verdict == Verdict.HOLD:
             self._say(mavlink.MAV_SEVERITY_WARNING, f"Hold: {check.reason}")
-            pad_acc = np.zeros(3) if k is None else k.pad_accel_ned_m_s2[0]
-            self._send(pad_acc, now)
+            self._send(self.hold_accel(k), now)
             return
         assert k is not None
         if phase == Phase.TAKEOFF:
@@ -324,6 +325,16 @@ class Companion:
                 f"{(k.vehicle_vel_ned_m_s - k.pad_vel_ned_m_s)[0][2]:+5.2f} m/s  "
                 f"d_xy {math.hypot(rel[0], rel[1]):5.2f} m"
             )
+
+    HOLD_DAMPING_1_S = 1.5
+
+    def hold_accel(self, k: Kinematics | None) -> np.ndarray:
+        """The hold command on stale data: brake the vehicle's own velocity (which it knows
+        while its state is fresh) and push nowhere; the stale side is not trusted. With
+        the vehicle's state stale too, a zero acceleration cancels the persistent target."""
+        if k is None or not self.vehicle.age_s(self.clock.now(self._mono)) <= self.cfg.limits.vehicle_stale_s:
+            return np.zeros(3)
+        return -self.HOLD_DAMPING_1_S * k.vehicle_vel_ned_m_s[0]
 
     def _gates_passed(self, now: float) -> None:
         self._say(mavlink.MAV_SEVERITY_INFO, "Companion: gates passed")

@@ -242,5 +242,13 @@ class ShipEstimator:
     def age_s(self, now_s: float) -> float:
         return math.inf if self.last is None else now_s - self.last.t_s
 
+    ACCEL_HORIZON_S = 0.3  # extrapolate with the acceleration this long, then at constant velocity
+
     def state(self, now_s: float) -> Kinematic | None:
-        return None if self.last is None else self.last.predict(now_s)
+        if self.last is None:
+            return None
+        t_acc = min(now_s, self.last.t_s + self.ACCEL_HORIZON_S)
+        k = self.last.predict(t_acc)
+        if now_s > t_acc:
+            k = Kinematic(now_s, k.pos_ned_m + k.vel_ned_m_s * (now_s - t_acc), k.vel_ned_m_s, np.zeros(3))
+        return k

@@ -15,8 +15,10 @@ aborted    the supervisor gave up: climb away and hand back to the autopilot
 Watchdogs, checked every guidance tick (vehicle time):
 
 - vehicle state older than ``vehicle_stale_s`` (0.5 s) or beacon older than
-  ``ship_stale_s`` (1.5 s): **hold** (command the pad's last acceleration, i.e. zero
-  relative acceleration, no descent); still stale ``abort_after_s`` later: **abort**.
+  ``ship_stale_s`` (1.5 s): **hold**: brake the vehicle's own velocity to zero and push
+  nowhere (the issue's "zero relative acceleration" would keep a descent going towards a
+  deck no longer seen); with the vehicle's own state stale, command zero acceleration.
+  Still stale ``abort_after_s`` later: **abort** (climb, hand back).
 - non-finite observation or action: **abort** at once.
 - outside the geofence (``fence_radius_m`` from the pad, ``fence_height_m`` above it) or
   longer than ``time_limit_s`` in the landing phase: **abort**.

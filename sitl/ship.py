@@ -519,6 +519,49 @@ class TabulatedShip:
 
 
 # --------------------------------------------------------------------------------------
+# Scenario strings (the evaluation, training and SITL all name ships this way)
+# --------------------------------------------------------------------------------------
+
+SCENARIOS_HELP = "paper, paper-train, spectral:HS,TP, seastate:N or csv:FILE"
+
+
+def harmonic_scenario(spec: str, paper: PaperShipConfig | None = None) -> ShipModelConfig:
+    """The harmonic model a scenario names: ``paper`` (the paper's test case, Eq. 19: heave
+    only), ``paper-train`` (Eq. 18, all axes), ``spectral:HS,TP`` or ``seastate:N``."""
+    from dataclasses import replace
+
+    paper = paper or PaperShipConfig()
+    kind, _, arg = spec.partition(":")
+    if kind == "paper":
+        return replace(paper, axes="z")
+    if kind == "paper-train":
+        return paper
+    if kind == "spectral":
+        try:
+            hs, tp = (float(x) for x in arg.split(","))
+        except ValueError:
+            raise ValueError(f"spectral scenario needs 'spectral:HS,TP' in metres and seconds, got {spec!r}") from None
+        return SpectralShipConfig(hs_m=hs, tp_s=tp)
+    if kind == "seastate":
+        try:
+            return SpectralShipConfig(sea_state=int(arg))
+        except ValueError as exc:
+            raise ValueError(f"bad sea-state scenario {spec!r}: {exc}") from None
+    raise ValueError(f"unknown ship scenario {spec!r}; use {SCENARIOS_HELP}")
+
+
+def make_ship(spec: str | Sequence[str], n: int, horizon_s: float, paper: PaperShipConfig | None = None) -> ShipBatch:
+    """Batched ship model of a scenario (see :func:`harmonic_scenario`; ``csv:FILE`` is a
+    recorded record), or of several harmonic scenarios, one drawn per episode."""
+    specs = (spec,) if isinstance(spec, str) else tuple(spec)
+    if len(specs) == 1 and specs[0].startswith("csv:"):
+        return RecordedShip(n, load_record_csv(Path(specs[0][4:])), horizon_s)
+    if any(x.startswith("csv:") for x in specs):
+        raise ValueError("a recorded (csv:) scenario cannot be mixed with others")
+    return HarmonicShip(n, [harmonic_scenario(x, paper) for x in specs])
+
+
+# --------------------------------------------------------------------------------------
 # Recorded motion
 # --------------------------------------------------------------------------------------
 

@@ -47,14 +47,7 @@ if __package__ in (None, ""):  # run as a script: python sitl/vsqp_sitl.py
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sitl.autopilot import FORCE_DISARM_MAGIC, MODES, Autopilot, Params  # noqa: E402
-from sitl.ship import (  # noqa: E402
-    HarmonicShip,
-    PaperShipConfig,
-    RecordedShip,
-    SpectralShipConfig,
-    TabulatedShip,
-    load_record_csv,
-)
+from sitl.ship import RecordedShip, TabulatedShip, load_record_csv, make_ship  # noqa: E402
 
 VEHICLE_SYSID = 1
 VEHICLE_COMPID = 1
@@ -163,33 +156,18 @@ def load_sitl_config(path: str | Path, **overrides: Any) -> SitlConfig:
         raise SitlConfigError(f"{path}: {exc}") from None
 
 
-def make_ship(spec: str, horizon_s: float, seed: int):
-    """The SITL's ship: one episode of a scenario, seeded."""
-    kind, _, arg = spec.partition(":")
-    rng = np.random.default_rng(seed)
-    if kind == "csv":
-        record = load_record_csv(arg)
-        # replay one gap-free stretch: as long as asked, at most the longest segment
-        longest = float(record.segment_durations_s().max())
-        ship = RecordedShip(1, record, min(horizon_s, 0.999 * longest))
-    elif kind in ("paper", "paper-train"):
-        ship = HarmonicShip(1, PaperShipConfig(axes="z" if kind == "paper" else "xyz"))
-    elif kind == "spectral":
-        try:
-            hs, tp = (float(x) for x in arg.split(","))
-        except ValueError:
-            raise SitlConfigError(f"--ship spectral needs spectral:HS,TP, got {spec!r}") from None
-        ship = HarmonicShip(1, SpectralShipConfig(hs_m=hs, tp_s=tp))
-    elif kind == "seastate":
-        try:
-            ship = HarmonicShip(1, SpectralShipConfig(sea_state=int(arg)))
-        except ValueError as exc:
-            raise SitlConfigError(f"--ship {spec!r}: {exc}") from None
-    else:
-        raise SitlConfigError(
-            f"--ship must be paper, paper-train, spectral:HS,TP, seastate:N or csv:FILE; got {spec!r}"
-        )
-    ship.reset(np.array([0]), rng.random((1, ship.n_uniforms)))
+def make_sitl_ship(spec: str, horizon_s: float, seed: int):
+    """The SITL's ship: one seeded episode of a scenario (``sitl.ship.make_ship``); a
+    recorded one replays a gap-free stretch, as long as asked, at most the longest segment."""
+    try:
+        if spec.startswith("csv:"):
+            record = load_record_csv(spec[4:])
+            ship = RecordedShip(1, record, min(horizon_s, 0.999 * float(record.segment_durations_s().max())))
+        else:
+            ship = make_ship(spec, 1, horizon_s)
+    except ValueError as exc:
+        raise SitlConfigError(f"--ship: {exc}") from None
+    ship.reset(np.array([0]), np.random.default_rng(seed).random((1, ship.n_uniforms)))
     return ship
 
 
@@ -317,7 +295,7 @@ class Sitl:
         params.values["SIM_WIND_SPD"] = float(cfg.wind)
         params.values["SIM_NOISE"] = float(cfg.sensor_noise)
         self.physics_dt_s = 1.0 / cfg.physics_hz
-        self.ship = TabulatedShip(make_ship(cfg.ship, cfg.max_episode_s, cfg.seed), self.physics_dt_s)
+        self.ship = TabulatedShip(make_sitl_ship(cfg.ship, cfg.max_episode_s, cfg.seed), self.physics_dt_s)
         self.ap = Autopilot(self.ship, cfg.model, self.physics_dt_s, cfg.start, cfg.start_height_m, params, cfg.seed)
         self.rng = np.random.default_rng(cfg.seed + 1)
         self.plane = TangentPlane(cfg.origin_lat_deg, cfg.origin_lon_deg, cfg.deck_alt_m)

@@ -86,16 +86,7 @@ def set_mode(client, name: str):
     )
 
 
-ACCEL_ONLY = (
-    mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
-)
+from companion.link import ACCEL_ONLY_MASK as ACCEL_ONLY  # noqa: E402  (the companion's named-bit mask)
 
 
 def send_accel(client, a_n: float, a_e: float, a_d: float, time_boot_ms: int = 0) -> None:

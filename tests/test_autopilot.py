@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 
 from sitl.autopilot import ACCEL_ONLY_MASK, MODES, Autopilot, Params
-from sitl.vsqp_sitl import SitlConfig, SitlConfigError, make_ship
+from sitl.vsqp_sitl import SitlConfig, SitlConfigError, make_sitl_ship
 from tests.sitl_harness import mavlink
 
 OK = mavlink.MAV_RESULT_ACCEPTED
 
 
 def autopilot(start="airborne", ship="paper", **kw):
-    return Autopilot(make_ship(ship, 600, 0), physics_dt_s=0.01, start=start, **kw)
+    return Autopilot(make_sitl_ship(ship, 600, 0), physics_dt_s=0.01, start=start, **kw)
 
 
 def test_accel_only_mask_is_0x0c3f():

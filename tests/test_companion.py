@@ -334,3 +334,33 @@ def test_beacon_stamps_mapped_onto_vehicle_time():
         arrival = 0.1 * k + rng.exponential(0.05)
         errors.append(off.to_local(stamp, arrival) - 0.1 * k)
     assert max(abs(e) for e in errors[50:]) < 0.02
+
+
+def test_hold_brakes_the_vehicle_and_never_pushes_down():
+    comp, _ = make()
+    world = World(comp)
+    world.start()
+    world.run(3.0)
+    world.veh[1] = np.array([0.3, 0.0, 1.2])  # descending fast when the beacon goes
+    world.ship_alive = False
+    world.run(1.8)
+    k = comp.kinematics(world.t)
+    a = comp.hold_accel(k)
+    assert a[2] < 0 and a[0] < 0  # brakes: up against the descent, back against the drift
+    world.vehicle_alive = False
+    world.t += 1.0
+    comp._mono = world.t
+    assert np.all(comp.hold_accel(comp.kinematics(world.t)) == 0)  # nothing trusted: no push at all
+
+
+def test_ship_prediction_stops_extrapolating_the_acceleration():
+    from companion.estimator import ShipEstimator
+
+    ship = ShipEstimator()
+    ship.set_origin(*ORIGIN)
+    for t, vz in ((0.0, 0.0), (0.1, 0.2)):  # pad accelerating down at 2 m/s^2
+        m = ship_msg(t, np.array([0.0, 0.0, 0.0]), np.array([0.0, 0.0, vz]))
+        ship.on_global_position(t, m.lat / 1e7, m.lon / 1e7, m.alt / 1000, (0, 0, vz))
+    far = ship.state(3.1)
+    assert far.vel_ned_m_s[2] == pytest.approx(0.2 + 2.0 * 0.3, abs=0.05)  # not 0.2 + 2 * 3
+    assert np.all(far.acc_ned_m_s2 == 0)

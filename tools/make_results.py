@@ -188,8 +188,11 @@ def main(argv: list[str] | None = None) -> int:
             fig_dir.mkdir(parents=True, exist_ok=True)
             shutil.copy(study_dir / "box.png", fig_dir / f"study_{study_dir.name}.png")
             lines += ["", f"![study {study_dir.name}](results/study_{study_dir.name}.png)"]
-    lines[3:3] = ["", "## Against the targets", ""] + target_table(all_summaries) + [
-        "", "What was tried to get there, and what each attempt gave: [training_log.md](training_log.md).", ""]
+    lines[3:3] = (
+        ["", "## Against the targets", ""]
+        + target_table(all_summaries)
+        + ["", "What was tried to get there, and what each attempt gave: [training_log.md](training_log.md).", ""]
+    )
     (args.out / "results.json").write_text(json.dumps(all_summaries, indent=2))
     (args.out / "results.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out / 'results.md'}")

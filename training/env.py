@@ -66,7 +66,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
@@ -76,15 +75,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from companion.observation import ACTION_DIM, action_to_accel, build_observation, get_layout
-from sitl.ship import (
-    HarmonicShip,
-    PadState,
-    PaperShipConfig,
-    RecordedShip,
-    ShipBatch,
-    SpectralShipConfig,
-    load_record_csv,
-)
+from sitl.ship import PadState, PaperShipConfig, make_ship
 from sitl.vehicle import VehicleBatch
 from training.rewards import POS_H, RewardConfig, distances, step_reward
 
@@ -151,39 +142,6 @@ def env_config(data: dict[str, Any] | EnvConfig | None = None, **overrides: Any)
         raise ValueError(f"unknown env config key(s): {', '.join(sorted(exc.keys))}") from None
     except dacite.DaciteError as exc:
         raise ValueError(f"bad env config: {exc}") from None
-
-
-def ship_model_config(spec: str, paper: PaperShipConfig) -> PaperShipConfig | SpectralShipConfig:
-    """A harmonic ship model from a scenario string (not ``csv:``)."""
-    kind, _, arg = spec.partition(":")
-    if kind == "paper":  # the paper's test case, Eq. 19: heave only
-        return PaperShipConfig(**{**asdict(paper), "axes": "z"})
-    if kind == "paper-train":  # Eq. 18: all axes
-        return paper
-    if kind == "spectral":
-        try:
-            hs, tp = (float(x) for x in arg.split(","))
-        except ValueError:
-            raise ValueError(f"spectral scenario needs 'spectral:HS,TP' in metres and seconds, got {spec!r}") from None
-        return SpectralShipConfig(hs_m=hs, tp_s=tp)
-    if kind == "seastate":
-        try:
-            return SpectralShipConfig(sea_state=int(arg))
-        except ValueError as exc:
-            raise ValueError(f"bad sea-state scenario {spec!r}: {exc}") from None
-    raise ValueError(f"unknown ship scenario {spec!r}; use paper, paper-train, spectral:HS,TP, seastate:N or csv:FILE")
-
-
-def make_ship(spec: str | Sequence[str], n: int, horizon_s: float, paper: PaperShipConfig) -> ShipBatch:
-    """Batched ship model for a scenario: ``paper`` (Eq. 19 test case, heave only),
-    ``paper-train`` (Eq. 18, all axes), ``spectral:HS,TP``, ``seastate:N`` (WMO 2-5),
-    ``csv:FILE`` (recorded), or a sequence of harmonic scenarios (one drawn per episode)."""
-    specs = (spec,) if isinstance(spec, str) else tuple(spec)
-    if len(specs) == 1 and specs[0].startswith("csv:"):
-        return RecordedShip(n, load_record_csv(Path(specs[0][4:])), horizon_s)
-    if any(s.startswith("csv:") for s in specs):
-        raise ValueError("a recorded (csv:) scenario cannot be mixed with others")
-    return HarmonicShip(n, [ship_model_config(s, paper) for s in specs])
 
 
 class LandingCore:
