@@ -216,11 +216,13 @@ class Companion:
         }
         on_ground = self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
         if (height <= 0.0 or on_ground) and self.touchdown is None:
-            s = self.last_sample or sample
-            start = self.guidance_start_s if self.guidance_start_s is not None else s["t"]
-            self.touchdown = Touchdown(s["t"], s["v_dz"], s["v_rel_z"], s["d_xy"], s["t"] - start)
+            self.touchdown = self._touchdown_from(self.last_sample or sample)
         self.last_sample = sample
         self.last_height_m = height
+
+    def _touchdown_from(self, s: dict[str, float]) -> Touchdown:
+        start = self.guidance_start_s if self.guidance_start_s is not None else s["t"]
+        return Touchdown(s["t"], s["v_dz"], s["v_rel_z"], s["d_xy"], s["t"] - start)
 
     def guided_armed(self) -> bool:
         return self.mode == GUIDED and self.armed
@@ -275,9 +277,7 @@ class Companion:
             and (not self.armed or self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND)
         ):
             # the autopilot saw the contact first (landed state, or a crash disarm): a touchdown, not a mode loss
-            s = self.last_sample
-            start = self.guidance_start_s if self.guidance_start_s is not None else s["t"]
-            self.touchdown = Touchdown(s["t"], s["v_dz"], s["v_rel_z"], s["d_xy"], s["t"] - start)
+            self.touchdown = self._touchdown_from(self.last_sample)
         if phase == Phase.LANDING and self.touchdown is not None:
             self._touchdown(now)
             return

@@ -14,43 +14,22 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 from companion.app import CompanionConfig
 from companion.cli import run as fly
+from tools.demo import free_port, start_sitl
 from training.evaluate import run_episodes, scenario_config, summarise
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def sitl_episode(record: Path, seed: int, guidance: str, speedup: float, extra: tuple[str, ...] = ()) -> dict:
     port = free_port()
-    sitl = subprocess.Popen(
-        [
-            sys.executable,
-            str(REPO / "sitl" / "vsqp_sitl.py"),
-            "--out",
-            f"udp:127.0.0.1:{port}",
-            "--ship",
-            f"csv:{record}",
-            "--seed",
-            str(seed),
-            "--speedup",
-            str(speedup),
-        ],
-        cwd=REPO,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+    sitl = start_sitl(
+        port, "--ship", f"csv:{record}", "--seed", str(seed), "--speedup", str(speedup), *extra, quiet=True
     )
     try:
         return fly(

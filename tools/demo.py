@@ -17,9 +17,21 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def free_port() -> int:
+    """A free loopback UDP port (for a SITL's ``--out``)."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def start_sitl(port: int, *args: str, quiet: bool = False) -> subprocess.Popen:
+    """``sitl/vsqp_sitl.py`` sending to ``udp:127.0.0.1:port`` with more options ``args``."""
+    out = subprocess.DEVNULL if quiet else None
+    return subprocess.Popen(
+        [sys.executable, str(REPO / "sitl" / "vsqp_sitl.py"), "--out", f"udp:127.0.0.1:{port}", *args],
+        cwd=REPO,
+        stdout=out,
+        stderr=out,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,24 +44,18 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     port = free_port()
     args.out.mkdir(parents=True, exist_ok=True)
-    sitl = subprocess.Popen(
-        [
-            sys.executable,
-            str(REPO / "sitl" / "vsqp_sitl.py"),
-            "--out",
-            f"udp:127.0.0.1:{port}",
-            "--ship",
-            args.ship,
-            "--speedup",
-            str(args.speedup),
-            "--seed",
-            str(args.seed),
-            "--start",
-            "airborne",
-            "--tlog",
-            str(args.out / "sitl.tlog"),
-        ],
-        cwd=REPO,
+    sitl = start_sitl(
+        port,
+        "--ship",
+        args.ship,
+        "--speedup",
+        str(args.speedup),
+        "--seed",
+        str(args.seed),
+        "--start",
+        "airborne",
+        "--tlog",
+        str(args.out / "sitl.tlog"),
     )
     summary = args.out / "summary.json"
     try:

@@ -21,6 +21,14 @@ from matplotlib.collections import LineCollection  # noqa: E402
 BOX_METRICS = (("v_dz", "touchdown |v_dz| (m/s)"), ("d_xy", "deviation d_xy (m)"), ("ttc", "time to touchdown (s)"))
 
 
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def touchdown_values(infos: Sequence[Mapping[str, Any]], key: str) -> np.ndarray:
     return np.array([i[key] for i in infos if i["outcome"] in ("landed", "crashed")], dtype=float)
 
@@ -37,11 +45,7 @@ def box_plots(groups: Mapping[str, Sequence[Mapping[str, Any]]], path: Path, tit
         ax.tick_params(axis="x", rotation=30)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def trajectory_plot(
@@ -77,8 +81,4 @@ def trajectory_plot(
     fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="RdYlGn_r"), ax=ax, label="|v_dz| (m/s)")
     if title:
         ax.set_title(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
