@@ -68,6 +68,9 @@ class Touchdown:
     v_rel_z: float
     d_xy: float
     ttc: float
+    vehicle_age_s: float = 0.0  # age of the vehicle state the last command was built on
+    ship_age_s: float = 0.0  # age of the beacon fix then
+    verdict: str = "ok"  # the supervisor's verdict on the last tick before contact
 
 
 class Companion:
@@ -103,6 +106,8 @@ class Companion:
         self._mono = 0.0
         self.arrivals: dict[str, deque] = {name: deque(maxlen=200) for name in STREAMS_HZ}
         self.trajectory: list[tuple[float, float, float]] = []  # landing: (t, height, vel_d)
+        self.last_ages: tuple[float, float, str] = (math.inf, math.inf, "none")
+        self.rejections_logged = 0
 
     # --- messages -------------------------------------------------------------------
 
@@ -115,11 +120,15 @@ class Companion:
             self._on_ship(mtype, msg, mono_s)
         else:
             self.counts["foreign"] += 1
+            if self.counts["foreign"] <= 3 or self.counts["foreign"] % 100 == 0:
+                self.log(f"ignored #{self.counts['foreign']} from foreign system {sysid} ({mtype})")
 
     def _on_vehicle(self, mtype: str, msg: Any, mono_s: float) -> None:
         tb = getattr(msg, "time_boot_ms", None)
-        if tb is not None:
-            self.clock.sync(tb / 1000.0, mono_s)
+        if tb is not None and not self.clock.sync(tb / 1000.0, mono_s):
+            self.counts["rejected"] += 1  # a stamp that jumps away from the vehicle clock
+            self._note_rejection(f"{mtype} stamped {tb / 1000.0:.1f} s, off the vehicle clock")
+            return
         now = self.clock.now(mono_s)
         if mtype in self.arrivals and math.isfinite(now) and (mtype != "HEARTBEAT" or msg.get_srcComponent() == 1):
             self.arrivals[mtype].append(now)
@@ -137,14 +146,19 @@ class Companion:
                 self._track_contact(now)
             else:
                 self.counts["rejected"] += 1
+                self._note_rejection("implausible LOCAL_POSITION_NED")
         elif mtype == "ATTITUDE":
             if self.vehicle.on_attitude(msg.roll, msg.pitch, msg.yaw):
                 self.seen["ATTITUDE"] = now
+            else:
+                self.counts["rejected"] += 1
+                self._note_rejection("implausible ATTITUDE")
         elif mtype == "HIGHRES_IMU":
             if self.vehicle.on_specific_force(now, (msg.xacc, msg.yacc, msg.zacc)):
                 self.seen["HIGHRES_IMU"] = now
             else:
                 self.counts["rejected"] += 1
+                self._note_rejection("implausible HIGHRES_IMU")
         elif mtype == "EXTENDED_SYS_STATE":
             self.landed_state = msg.landed_state
             self.seen["EXTENDED_SYS_STATE"] = now
@@ -159,6 +173,13 @@ class Companion:
                 self.speedup_known = True
         elif mtype == "STATUSTEXT":
             self.log(f"vehicle: {msg.text}")
+
+    def _note_rejection(self, what: str) -> None:
+        """Log a rejected message: the first ten, then every hundredth (counts are in the summary)."""
+        self.rejections_logged += 1
+        n = self.rejections_logged
+        if n <= 10 or n % 100 == 0:
+            self.log(f"rejected #{n}: {what}")
 
     def _on_ship(self, mtype: str, msg: Any, mono_s: float) -> None:
         now = self.clock.now(mono_s)
@@ -181,6 +202,7 @@ class Companion:
                 self.seen["ship_position"] = now
             else:
                 self.counts["rejected"] += 1
+                self._note_rejection(f"beacon fix at {msg.lat / 1e7:.5f}, {msg.lon / 1e7:.5f}: a jump or garbage")
 
     # --- state ----------------------------------------------------------------------
 
@@ -222,7 +244,8 @@ class Companion:
 
     def _touchdown_from(self, s: dict[str, float]) -> Touchdown:
         start = self.guidance_start_s if self.guidance_start_s is not None else s["t"]
-        return Touchdown(s["t"], s["v_dz"], s["v_rel_z"], s["d_xy"], s["t"] - start)
+        ages = self.last_ages
+        return Touchdown(s["t"], s["v_dz"], s["v_rel_z"], s["d_xy"], s["t"] - start, *ages)
 
     def guided_armed(self) -> bool:
         return self.mode == GUIDED and self.armed
@@ -292,6 +315,7 @@ class Companion:
             rel if finite else None,
             finite,
         )
+        self.last_ages = (float(self.vehicle.age_s(now)), float(self.ship.age_s(now)), str(check.verdict))
         if check.verdict == Verdict.MODE_LOST:
             self.commanding = False
             self._finish("aborted", f"{check.reason}: stopped commanding")
@@ -327,14 +351,22 @@ class Companion:
             )
 
     HOLD_DAMPING_1_S = 1.5
+    HOLD_CLEARANCE_M = 2.0  # nearer than this to the last pad fix, the hold climbs
+    HOLD_CLIMB_M_S = 0.5
 
     def hold_accel(self, k: Kinematics | None) -> np.ndarray:
         """The hold command on stale data: brake the vehicle's own velocity (which it knows
-        while its state is fresh) and push nowhere; the stale side is not trusted. With
-        the vehicle's state stale too, a zero acceleration cancels the persistent target."""
+        while its state is fresh) and push nowhere; the stale side is not trusted. Within
+        HOLD_CLEARANCE_M of the pad's last fix it climbs at HOLD_CLIMB_M_S instead, so a
+        heaving deck cannot rise into a vehicle that stopped above it. With the vehicle's
+        state stale too, a zero acceleration cancels the persistent target."""
         if k is None or not self.vehicle.age_s(self.clock.now(self._mono)) <= self.cfg.limits.vehicle_stale_s:
             return np.zeros(3)
-        return -self.HOLD_DAMPING_1_S * k.vehicle_vel_ned_m_s[0]
+        v_want = np.zeros(3)
+        last_pad = self.ship.last
+        if last_pad is not None and last_pad.pos_ned_m[2] - k.vehicle_pos_ned_m[0, 2] < self.HOLD_CLEARANCE_M:
+            v_want[2] = -self.HOLD_CLIMB_M_S
+        return self.HOLD_DAMPING_1_S * (v_want - k.vehicle_vel_ned_m_s[0])
 
     def _gates_passed(self, now: float) -> None:
         self._say(mavlink.MAV_SEVERITY_INFO, "Companion: gates passed")
@@ -434,6 +466,16 @@ class Companion:
         out: dict[str, Any] = {"outcome": self.outcome or "aborted", "reason": self.reason}
         for key in ("v_dz", "v_rel_z", "d_xy", "ttc"):
             out[key] = None if td is None or self.outcome == "aborted" else float(getattr(td, key))
+        # what the last command before contact was built on: a blind descent shows here
+        out["at_touchdown"] = (
+            None
+            if td is None
+            else {
+                "vehicle_age_s": td.vehicle_age_s if math.isfinite(td.vehicle_age_s) else None,
+                "ship_age_s": td.ship_age_s if math.isfinite(td.ship_age_s) else None,
+                "verdict": td.verdict,
+            }
+        )
         out["guidance"] = self.cfg.guidance
         out["policy"] = policy
         out["safety_events"] = dict(self.supervisor.events)

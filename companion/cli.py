@@ -29,13 +29,8 @@ from companion.app import STREAMS_HZ, Companion, CompanionConfig
 from companion.guidance import make_guidance
 from companion.link import LinkError, MavlinkLink, signing_key
 from companion.policy import SHIPPED_POLICY, PolicyFileError, load_policy
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    tmp.replace(path)
+from vsqp_common.files import write_json_atomic
+from vsqp_common.signing import counters
 
 
 def plot_landing(trajectory: list[tuple[float, float, float]], summary: dict, path: Path) -> None:
@@ -150,6 +145,7 @@ def run(
             link.wait(min(max(wait, 0.0), 0.05))
     finally:
         summary = comp.summary(policy=str(policy.path) if policy is not None else "")
+        summary["signing"] = counters(link.conn.mav) if key is not None else None
         if summary_json is not None:
             write_json_atomic(summary_json, summary)
         if log_dir is not None:

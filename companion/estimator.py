@@ -47,6 +47,7 @@ class VehicleClock:
         self._last = -math.inf
         self._rate = speedup
         self._offset: float | None = None
+        self._pending: list[tuple[float, float]] = []  # stamps that jumped, kept in case of a reboot
 
     @property
     def synced(self) -> bool:
@@ -56,11 +57,25 @@ class VehicleClock:
     def rate(self) -> float:
         return self._rate
 
-    def sync(self, boot_s: float, mono_s: float) -> None:
-        if self._samples and boot_s + 5.0 < self._samples[-1][1]:
-            self._samples.clear()  # the autopilot rebooted: start over
-            self._history.clear()
+    JUMP_S = 5.0  # a stamp this far from the clock is a reboot, a stray packet or a spoof
+    REBOOT_SAMPLES = 10  # consistent stamps it takes to believe a jump (a reboot)
+
+    def sync(self, boot_s: float, mono_s: float) -> bool:
+        """Take one stamp; False (and ignored) when it jumps away from the clock, until
+        REBOOT_SAMPLES consistent stamps show that the vehicle really restarted its clock."""
+        if not finite(boot_s, mono_s):
+            return False
+        if self._samples and abs(boot_s - self.now(mono_s, keep=False)) > self.JUMP_S:
+            pending = self._pending
+            if pending and abs((boot_s - pending[-1][1]) - (mono_s - pending[-1][0]) * self._rate) < 1.0:
+                pending.append((mono_s, boot_s))
+            else:
+                self._pending = pending = [(mono_s, boot_s)]
+            if len(pending) < self.REBOOT_SAMPLES:
+                return False
+            self._samples, self._history = list(pending[:-1]), list(pending[:1])  # rebooted: start over
             self._last = -math.inf
+        self._pending = []
         self._samples.append((mono_s, boot_s))
         if len(self._samples) > self.WINDOW:
             self._samples.pop(0)
@@ -72,11 +87,14 @@ class VehicleClock:
         measured = (b1 - b0) / (m1 - m0) if m1 - m0 >= self.MIN_SPAN_S else None
         self._rate = measured if measured and measured > 0 else self.speedup
         self._offset = max(b - m * self._rate for m, b in self._samples)
+        return True
 
-    def now(self, mono_s: float) -> float:
+    def now(self, mono_s: float, keep: bool = True) -> float:
         if self._offset is None:
             return math.nan
         t = mono_s * self._rate + self._offset
+        if not keep:
+            return t
         self._last = max(self._last, t)
         return self._last
 
@@ -148,6 +166,7 @@ class VehicleEstimator:
 
     MAX_SPEED_M_S = 60.0
     MAX_ACCEL_M_S2 = 30.0
+    MAX_RANGE_M = 100_000.0  # farther from the EKF origin than this is garbage
 
     def __init__(self) -> None:
         self.pos_t_s = -math.inf
@@ -159,14 +178,18 @@ class VehicleEstimator:
         self.rejected = 0
 
     def on_local_position(self, t_s: float, pos: tuple[float, float, float], vel: tuple[float, float, float]) -> bool:
-        if not finite(t_s, *pos, *vel) or max(abs(v) for v in vel) > self.MAX_SPEED_M_S:
+        if (
+            not finite(t_s, *pos, *vel)
+            or max(abs(v) for v in vel) > self.MAX_SPEED_M_S
+            or max(abs(x) for x in pos) > self.MAX_RANGE_M
+        ):
             self.rejected += 1
             return False
         self.pos_t_s, self.pos, self.vel = t_s, np.array(pos, float), np.array(vel, float)
         return True
 
     def on_attitude(self, roll: float, pitch: float, yaw: float) -> bool:
-        if not finite(roll, pitch, yaw):
+        if not finite(roll, pitch, yaw) or max(abs(roll), abs(pitch), abs(yaw)) > 2 * math.pi:
             self.rejected += 1
             return False
         self.attitude = (roll, pitch, yaw)

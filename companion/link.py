@@ -8,7 +8,6 @@ MAV_TYPE_ONBOARD_CONTROLLER) and MAVLink 2 signing when a key is given.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import select
 import struct
@@ -19,6 +18,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 import numpy as np  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
+
+from vsqp_common.signing import KeyFileError, harden, read_key_file  # noqa: E402
 
 mavutil.set_dialect("ardupilotmega")
 mavlink = mavutil.mavlink
@@ -43,12 +44,9 @@ class LinkError(OSError):
 def signing_key(path: str | Path) -> bytes:
     """SHA-256 of the first line of the file (MAVProxy's passphrase derivation)."""
     try:
-        line = Path(path).read_text().splitlines()[0].strip()
-    except (OSError, IndexError) as exc:
-        raise ValueError(f"{path}: cannot read a signing passphrase ({exc})") from None
-    if not line:
-        raise ValueError(f"{path}: empty signing passphrase")
-    return hashlib.sha256(line.encode()).digest()
+        return read_key_file(path)
+    except KeyFileError as exc:
+        raise ValueError(str(exc)) from None
 
 
 class MavlinkLink:
@@ -69,7 +67,9 @@ class MavlinkLink:
         self.target = (vehicle_sysid, vehicle_compid)
         self.tlog = open(tlog, "ab") if tlog else None  # noqa: SIM115 (closed in close())
         if key is not None:
+            # outgoing signed; incoming unsigned, wrongly signed or replayed packets refused
             self.conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
+            harden(self.conn.mav)
         self.sent_setpoints = 0
 
     def fileno(self) -> int | None:

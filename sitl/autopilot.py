@@ -35,6 +35,7 @@ until it is commanded up.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -95,6 +96,8 @@ class Params:
             "SIM_WIND_SPD": 0.0,  # m/s^2 of gust acceleration (std)
             "SIM_NOISE": 0.0,  # sensor noise scale (1 = typical GNSS/IMU noise)
             "SIM_BCN_MUTE": 0.0,  # s: setting it silences the ship beacon for that long (fault test)
+            "SIM_MDL_GAIN": 1.0,  # vehicle-model fault: the ANDI loop delivers this times the command
+            "SIM_MDL_LAG": 0.0,  # s: vehicle-model fault: extra transport delay of the command
         }
     )
     limits: dict[str, tuple[float, float]] = field(
@@ -113,6 +116,8 @@ class Params:
             "SIM_WIND_SPD": (0.0, 5.0),
             "SIM_NOISE": (0.0, 10.0),
             "SIM_BCN_MUTE": (0.0, 3600.0),
+            "SIM_MDL_GAIN": (0.5, 2.0),
+            "SIM_MDL_LAG": (0.0, 0.5),
         }
     )
     read_only: frozenset[str] = frozenset({"SIM_SPEEDUP"})
@@ -153,6 +158,7 @@ class Touchdown:
     offset_m: float  # horizontal distance from the pad centre
     crashed: bool
     on_deck: bool
+    mode: str = ""  # the flight mode at contact (GUIDED: the companion was flying it)
 
 
 class Autopilot:
@@ -189,6 +195,8 @@ class Autopilot:
         self.touchdown: Touchdown | None = None
         self.gust_m_s2 = np.zeros(3)
         self.accel_des_ned_m_s2 = np.zeros(3)
+        self.command_fifo: deque[np.ndarray] = deque()  # delays the command by SIM_MDL_LAG
+        self.touchdowns: list[Touchdown] = []  # every contact of the run, for the report
         self.landed_since_s: float | None = None
         # After a lift-off the deck can still catch up with a climbing vehicle: until it
         # is CLEARANCE_M above the deck, contact pushes it up instead of touching down.
@@ -378,7 +386,12 @@ class Autopilot:
             tau = 2.0
             self.gust_m_s2 += -self.gust_m_s2 * dt / tau + wind * math.sqrt(2 * dt / tau) * self.rng.normal(size=3)
         self.accel_des_ned_m_s2 = a_des
-        self.vehicle.step((a_des + self.gust_m_s2)[None])
+        lag_steps = int(round(self.params["SIM_MDL_LAG"] / dt))
+        self.command_fifo.append(a_des)
+        while len(self.command_fifo) > lag_steps + 1:
+            self.command_fifo.popleft()
+        a_cmd = self.command_fifo[0] * self.params["SIM_MDL_GAIN"]
+        self.vehicle.step((a_cmd + self.gust_m_s2)[None])
         self._check_contact()
 
     def _desired_accel(self) -> np.ndarray:
@@ -462,7 +475,8 @@ class Autopilot:
             impact = float(self.vel_ned_m_s[2] - pad_v[2])
             offset = math.hypot(rel[0], rel[1])
             crashed = impact > self.params["SIM_DMG_SPD"]
-            self.touchdown = Touchdown(self.t_s, impact, float(self.vel_ned_m_s[2]), offset, crashed, True)
+            self.touchdown = Touchdown(self.t_s, impact, float(self.vel_ned_m_s[2]), offset, crashed, True, self.mode)
+            self.touchdowns.append(self.touchdown)
             self.on_deck = True
             self.target = None
             self._glue_to_deck()
@@ -476,8 +490,9 @@ class Autopilot:
         elif not over_deck and height <= -self.params["SIM_FREEBOARD"]:
             impact = float(self.vel_ned_m_s[2] - pad_v[2])
             self.touchdown = Touchdown(
-                self.t_s, impact, float(self.vel_ned_m_s[2]), math.hypot(rel[0], rel[1]), True, False
+                self.t_s, impact, float(self.vel_ned_m_s[2]), math.hypot(rel[0], rel[1]), True, False, self.mode
             )
+            self.touchdowns.append(self.touchdown)
             self.event(mavlink.MAV_SEVERITY_CRITICAL, "Crash: vehicle in the water")
             self._disarm("Crash: disarming")
             self.vehicle.set_state(np.array([0]), self.pos_ned_m[None], np.zeros((1, 3)), np.zeros((1, 3)))

@@ -23,7 +23,6 @@ MAV_CMD_REQUEST_MESSAGE): see ``DEFAULT_RATES_HZ``. The physics and the autopilo
 from __future__ import annotations
 
 import argparse
-import hashlib
 import math
 import os
 import select
@@ -48,6 +47,8 @@ if __package__ in (None, ""):  # run as a script: python sitl/vsqp_sitl.py
 
 from sitl.autopilot import FORCE_DISARM_MAGIC, MODES, Autopilot, Params  # noqa: E402
 from sitl.ship import RecordedShip, TabulatedShip, load_record_csv, make_ship  # noqa: E402
+from vsqp_common.files import write_json_atomic  # noqa: E402
+from vsqp_common.signing import KeyFileError, counters, harden, read_key_file  # noqa: E402
 
 VEHICLE_SYSID = 1
 VEHICLE_COMPID = 1
@@ -103,16 +104,20 @@ class SitlConfig:
     start: str = "airborne"
     start_height_m: float = 10.0
     wind: float = 0.0
+    model_gain: float = 1.0  # vehicle-model fault: delivered / commanded acceleration
+    model_lag_s: float = 0.0  # vehicle-model fault: extra command delay
     sensor_noise: float = 0.0
     seed: int = 0
     tlog: str | None = None
     signing_key: str | None = None
+    report_json: str | None = None  # touchdowns and counters, rewritten atomically at each touchdown and at exit
     ship_rate_hz: float = 10.0
     origin_lat_deg: float = 51.9
     origin_lon_deg: float = 3.5
     deck_alt_m: float = 5.0
     duration_s: float | None = None
     max_episode_s: float = 3600.0
+    wait_for_client: bool = False  # hold the clock at 0 (heartbeats only) until a client speaks
     stream_rates_hz: dict[str, float] | None = None  # per-message default rates, e.g. {ATTITUDE: 4}
 
     def __post_init__(self) -> None:
@@ -125,6 +130,10 @@ class SitlConfig:
             raise SitlConfigError(f"--physics-hz {self.physics_hz} is not a multiple of the 10 Hz guidance rate")
         if not (0.1 <= self.speedup <= 1000):
             raise SitlConfigError(f"--speedup must be in [0.1, 1000], got {self.speedup}")
+        if not 0.5 <= self.model_gain <= 2.0:
+            raise SitlConfigError(f"--model-gain must be in [0.5, 2], got {self.model_gain}")
+        if not 0.0 <= self.model_lag_s <= 0.5:
+            raise SitlConfigError(f"--model-lag must be in [0, 0.5] s, got {self.model_lag_s}")
         if self.start not in ("airborne", "deck"):
             raise SitlConfigError(f"--start must be airborne or deck, got {self.start!r}")
         if not self.out and not self.master:
@@ -174,12 +183,9 @@ def make_sitl_ship(spec: str, horizon_s: float, seed: int):
 def read_signing_key(path: str | Path) -> bytes:
     """The 32-byte MAVLink 2 key: SHA-256 of the file's first line (MAVProxy's passphrase)."""
     try:
-        line = Path(path).read_text().splitlines()[0].strip()
-    except (OSError, IndexError) as exc:
-        raise SitlConfigError(f"{path}: cannot read a signing passphrase ({exc})") from None
-    if not line:
-        raise SitlConfigError(f"{path}: empty signing passphrase")
-    return hashlib.sha256(line.encode()).digest()
+        return read_key_file(path)
+    except KeyFileError as exc:
+        raise SitlConfigError(str(exc)) from None
 
 
 class TangentPlane:
@@ -229,6 +235,7 @@ class Link:
         if key is not None:
             # Outgoing signed on both encoders; incoming unsigned packets are refused.
             self.conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None, link_id=link_id)
+            harden(self.conn.mav)  # verify before the replay rules; count every refusal
             self.ship.signing.secret_key = key
             self.ship.signing.sign_outgoing = True
             self.ship.signing.link_id = link_id
@@ -294,6 +301,8 @@ class Sitl:
         params.values["SIM_SPEEDUP"] = float(cfg.speedup)
         params.values["SIM_WIND_SPD"] = float(cfg.wind)
         params.values["SIM_NOISE"] = float(cfg.sensor_noise)
+        params.values["SIM_MDL_GAIN"] = float(cfg.model_gain)
+        params.values["SIM_MDL_LAG"] = float(cfg.model_lag_s)
         self.physics_dt_s = 1.0 / cfg.physics_hz
         self.ship = TabulatedShip(make_sitl_ship(cfg.ship, cfg.max_episode_s, cfg.seed), self.physics_dt_s)
         self.ap = Autopilot(self.ship, cfg.model, self.physics_dt_s, cfg.start, cfg.start_height_m, params, cfg.seed)
@@ -304,6 +313,7 @@ class Sitl:
             "bad_packets": 0,
             "foreign_packets": 0,
             "rejected_setpoints": 0,
+            "nonfinite_setpoints": 0,
             "setpoints": 0,
             "send_errors": 0,
             "commands": 0,
@@ -338,17 +348,60 @@ class Sitl:
             self.tlog.write(struct.pack(">Q", self.time_usec()) + bytes(buf))
             self.tlog.flush()
 
+    def report(self) -> dict[str, Any]:
+        """Ground truth of the run: every touchdown, the packet counters, signing refusals."""
+        sign = [counters(link.conn.mav) for link in self.links if link.signed]
+        return {
+            "t_s": self.t_s,
+            "touchdowns": [asdict(td) for td in self.ap.touchdowns],
+            "counters": dict(self.counters),
+            "signing": {k: sum(c[k] for c in sign) for k in sign[0]} if sign else None,
+        }
+
+    def write_report(self) -> None:
+        if self.cfg.report_json:
+            try:
+                write_json_atomic(self.cfg.report_json, self.report())
+            except OSError as exc:
+                print(f"vsqp-sitl: cannot write {self.cfg.report_json}: {exc}", file=sys.stderr)
+
     def close(self) -> None:
+        self.write_report()
         for link in self.links:
             link.close()
+        self.links = []
         if self.tlog is not None:
             self.tlog.close()
             self.tlog = None
 
     # --- the loop -------------------------------------------------------------------
 
+    def wait_for_client(self) -> None:
+        """Simulated time stands still, with a vehicle HEARTBEAT each wall second, until
+        a valid packet arrives: a landing then starts at the same ship phase every run,
+        however long the client took to start."""
+        fds = [fd for fd in (link.fileno() for link in self.links) if fd is not None]
+        next_beat = 0.0
+        while not self.stop:
+            if time.monotonic() >= next_beat:
+                for link in self.links:
+                    self.send_message(link, "HEARTBEAT")
+                next_beat = time.monotonic() + 1.0
+            try:
+                select.select(fds, [], [], 0.05)
+            except (OSError, ValueError):
+                time.sleep(0.05)
+            for link in self.links:
+                msgs = [m for m in link.poll() if m.get_type() != "BAD_DATA"]
+                for msg in msgs:
+                    self.handle(link, msg)
+                if msgs:
+                    return
+
     def run(self) -> None:
         """Run until stopped (signal, or ``duration_s`` of simulated time)."""
+        if self.cfg.wait_for_client:
+            self.wait_for_client()
         wall0 = time.monotonic()
         sim0 = self.t_s
         try:
@@ -382,7 +435,10 @@ class Sitl:
 
     def tick(self) -> None:
         self.receive()
+        contacts = len(self.ap.touchdowns)
         self.ap.step(self.physics_dt_s)
+        if len(self.ap.touchdowns) != contacts:
+            self.write_report()
         self.send_events()
         self.send_streams()
 
@@ -519,6 +575,9 @@ class Sitl:
         )
         if not ok:
             self.counters["rejected_setpoints"] += 1
+            fields_ = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.afx, msg.afy, msg.afz, msg.yaw, msg.yaw_rate)
+            if not all(math.isfinite(x) for x in fields_):
+                self.counters["nonfinite_setpoints"] += 1
 
     def on_param_request_list(self, link: Link, msg) -> None:
         names = self.ap.params.names()
@@ -721,12 +780,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", choices=("airborne", "deck"))
     p.add_argument("--start-height", type=float, dest="start_height_m")
     p.add_argument("--wind", type=float, help="gust acceleration std, m/s^2")
+    p.add_argument("--model-gain", type=float, help="vehicle-model fault: delivered/commanded accel (0.5-2)")
+    p.add_argument("--model-lag", type=float, dest="model_lag_s", help="vehicle-model fault: extra delay, s")
+    p.add_argument("--report-json", help="touchdowns and counters (written at each touchdown and at exit)")
     p.add_argument("--sensor-noise", type=float)
     p.add_argument("--seed", type=int)
     p.add_argument("--tlog", help="telemetry log (tlog) of every packet sent")
     p.add_argument("--signing-key", help="file whose first line is the signing passphrase")
     p.add_argument("--ship-rate", type=float, dest="ship_rate_hz")
     p.add_argument("--duration", type=float, dest="duration_s", help="stop after this simulated time")
+    p.add_argument(
+        "--wait-for-client", action="store_true", default=None, help="start the clock when a client first speaks"
+    )
     return p
 
 

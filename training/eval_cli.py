@@ -12,7 +12,6 @@ policy file) are one line on stderr and exit status 2.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -22,13 +21,7 @@ from companion.policy import PolicyFileError
 from sitl.ship import RecordFormatError
 from training.env import env_config
 from training.evaluate import format_summary, run_episodes, scenario_config, summarise
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    tmp.replace(path)
+from vsqp_common.files import write_json_atomic
 
 
 def run(

@@ -35,6 +35,7 @@ import numpy as np
 import yaml
 
 from training.train import ConfigError, load_train_config
+from vsqp_common.files import write_json_atomic, write_text_atomic
 
 
 @dataclass(frozen=True)
@@ -93,7 +94,7 @@ def run_trial(config: str, seed: int, out: Path, total_timesteps: int | None, ev
         run(cfg, out, progress_bar=False, command=f"vsqp-study trial {config} seed {seed}")
     cfg = load_train_config(out / "config.yaml")
     infos, _ = run_episodes(f"ppo:{out / 'policy.npz'}", scenario_config(ev.scenario, cfg.env), ev.episodes, ev.seed)
-    (out / "episodes.json").write_text(json.dumps(infos))
+    write_json_atomic(out / "episodes.json", infos, indent=None)
     return {
         "config": config,
         "seed": seed,
@@ -151,7 +152,7 @@ def compare(results: list[dict[str, Any]], study: Study, out: Path) -> dict[str,
             entry[key + "_max"] = _iqr_stats([r["summary"][key]["max"] for r in rows])
         table[label] = entry
         pooled[label] = [ep for r in rows for ep in json.loads(Path(r["dir"], "episodes.json").read_text())]
-    (out / "table.json").write_text(json.dumps(table, indent=2, default=str))
+    write_json_atomic(out / "table.json", table)
 
     def cell(s):
         if s["median"] is None:
@@ -171,7 +172,7 @@ def compare(results: list[dict[str, Any]], study: Study, out: Path) -> dict[str,
             f"| {label} | {e['seeds']} | {cell(e['success_rate'])} | {cell(e['v_dz'])} | "
             f"{cell(e['v_dz_max'])} | {cell(e['v_rel_z'])} | {cell(e['d_xy'])} | {cell(e['ttc'])} |"
         )
-    (out / "table.md").write_text("\n".join(lines) + "\n")
+    write_text_atomic(out / "table.md", "\n".join(lines) + "\n")
     if any(pooled.values()):
         box_plots(pooled, out / "box.png", title=f"study {study.name} on {study.eval.scenario}")
     return table
@@ -186,7 +187,7 @@ def run_study(
         (cfg, seed, out / trial_name(cfg, seed), steps, study.eval) for cfg in study.configs for seed in study.seeds
     ]
     results = backend(jobs, workers or study.workers)
-    (out / "trials.json").write_text(json.dumps(results, indent=2, default=str))
+    write_json_atomic(out / "trials.json", results)
     table = compare(results, study, out)
     failed = [r for r in results if "error" in r]
     for r in failed:

@@ -33,6 +33,7 @@ import numpy as np
 import yaml
 
 from training.env import EnvConfig, env_config, make_vec_env
+from vsqp_common.files import write_json_atomic, write_text_atomic
 
 
 class ConfigError(ValueError):
@@ -215,8 +216,8 @@ def run(
 
     torch.set_num_threads(cfg.run.torch_threads)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
-    (out / "command.txt").write_text(command + "\n")
+    write_text_atomic(out / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+    write_text_atomic(out / "command.txt", command + "\n")
 
     ppo = cfg.ppo
     venv = make_vec_env(ppo.n_envs, **asdict(cfg.env))
@@ -302,9 +303,7 @@ def run(
         "config_digest": cfg.digest(),
         "evaluations": evaluations,
     }
-    tmp = out / "eval.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2))
-    tmp.replace(out / "eval.json")
+    write_json_atomic(out / "eval.json", summary)
     print(f"trained {steps:,} steps in {wall_s:.0f} s ({summary['steps_per_s']:,.0f} steps/s) -> {out}")
     for s in evaluations:
         print(format_summary(s))

@@ -1,0 +1,263 @@
+"""The fault matrix: landings over the SITL through the fault relay, per fault cell.
+
+    python -m tools.fault_matrix [--episodes 20] [--guidance ppo pid-rel] [--cells all]
+        [--speedup 10] [--jobs 2] [--out runs/fault_matrix] [--doc docs/reliability.md]
+    python -m tools.fault_matrix --reduced     # the CI size: 3 cells, 2 episodes, ppo
+
+Each landing is three processes on loopback: the SITL (``--report-json``: the ground
+truth of every touchdown), ``tools.fault_relay`` with the cell's faults, and
+``vsqp-companion``. Episode ``i`` uses SITL seed ``seed + i`` for every guidance law and
+cell, so the laws fly the same ship motion. Each landing appends one JSON line to
+``OUT/landings.jsonl`` as it finishes (a killed run resumes where it stopped);
+``OUT/table.md`` and, with ``--doc``, the table between the markers in the doc follow.
+
+Per cell and law: success (the SITL saw a touchdown in GUIDED at <= 0.5 m/s relative
+to the deck and <= 0.5 m off the pad), mean and max ``v_rel_z`` (the SITL's impact speed),
+aborts (the companion gave up: hold, abort, hand-back), unsafe touchdowns (> 0.5 m/s)
+and how many happened while the companion was commanding (GUIDED), and non-finite
+setpoints the SITL received.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from statistics import mean
+
+from tools.demo import REPO, free_port
+from vsqp_common.files import write_text_atomic
+
+UNSAFE_M_S = 0.5
+BEGIN, END = "<!-- fault-matrix:begin -->", "<!-- fault-matrix:end -->"
+
+
+@dataclass(frozen=True)
+class Cell:
+    name: str
+    relay: tuple[str, ...] = ()  # tools.fault_relay options
+    sitl: tuple[str, ...] = ()  # vsqp-sitl options
+
+
+def _link(loss: float, latency_s: float) -> Cell:
+    relay: tuple[str, ...] = ()
+    if loss:
+        relay += ("--loss", str(loss))
+    if latency_s:
+        relay += ("--latency", str(latency_s), "--jitter", str(latency_s / 5))
+    return Cell(f"loss {loss:.0%} latency {latency_s * 1000:.0f} ms", relay)
+
+
+CELLS: list[Cell] = [
+    *(_link(loss, lat) for loss in (0.0, 0.1, 0.3) for lat in (0.0, 0.05, 0.15)),
+    Cell("bursty loss (0.5 s bursts, 10 %)", ("--spec", "tools/faults/bursty.yaml")),
+    Cell("duplicate, reorder, corrupt 5 %", ("--spec", "tools/faults/chaos.yaml")),
+    Cell("beacon dropout 1 s", ("--beacon-dropout", "6:1")),
+    Cell("beacon dropout 3 s", ("--beacon-dropout", "6:3")),
+    Cell("beacon dropout 10 s", ("--beacon-dropout", "6:10")),
+    Cell("vehicle gain +20 %", sitl=("--model-gain", "1.2")),
+    Cell("vehicle gain -20 %", sitl=("--model-gain", "0.8")),
+    Cell("vehicle lag +50 ms", sitl=("--model-lag", "0.05")),
+    Cell("wind gusts 0.5 m/s^2", sitl=("--wind", "0.5")),
+]
+REDUCED = ("loss 10% latency 50 ms", "beacon dropout 3 s", "vehicle gain -20 %")
+
+
+def run_landing(
+    cell: Cell, guidance: str, seed: int, speedup: float, ship: str, timeout_s: float, keep: Path | None = None
+) -> dict:
+    """One landing through the relay; the row of the matrix's table. With ``keep``, the
+    landing's summary, SITL report, relay counts and companion log stay in that folder."""
+    with tempfile.TemporaryDirectory(prefix="vsqp-fault-") as tmp:
+        tmp = Path(tmp)
+        if keep is not None:
+            tmp = keep / f"{cell.name.replace(' ', '_').replace('/', '_')}-{guidance}-{seed}"
+            tmp.mkdir(parents=True, exist_ok=True)
+        relay_port, comp_port = free_port(), free_port()
+        py = sys.executable
+        quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "cwd": REPO}
+        relay = subprocess.Popen(
+            [py, "-m", "tools.fault_relay", "--listen", f"127.0.0.1:{relay_port}", "--to", f"127.0.0.1:{comp_port}"]
+            + ["--speedup", str(speedup), "--seed", str(seed), "--stats-json", str(tmp / "relay.json"), *cell.relay],
+            **quiet,
+        )
+        sitl = subprocess.Popen(
+            [py, "sitl/vsqp_sitl.py", "--out", f"udp:127.0.0.1:{relay_port}", "--speedup", str(speedup)]
+            + ["--seed", str(seed), "--ship", ship, "--report-json", str(tmp / "sitl.json"), "--wait-for-client"]
+            + list(cell.sitl),
+            **quiet,
+        )
+        t0 = time.monotonic()
+        try:
+            rc = subprocess.call(
+                [py, "-m", "companion.cli", "--connect", f"udp:127.0.0.1:{comp_port}", "--guidance", guidance]
+                + ["--quiet", "--summary-json", str(tmp / "summary.json"), "--timeout", str(timeout_s)]
+                + (["--log", str(tmp / "log")] if keep is not None else []),
+                timeout=timeout_s + 30,
+                **quiet,
+            )
+        except subprocess.TimeoutExpired:
+            rc = -9
+        finally:
+            for proc in (sitl, relay):
+                proc.terminate()
+            for proc in (sitl, relay):
+                try:
+                    proc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+        wall = time.monotonic() - t0
+
+        def read(name: str) -> dict:
+            try:
+                return json.loads((tmp / name).read_text())
+            except (OSError, ValueError):
+                return {}
+
+        summary, truth, relay_stats = read("summary.json"), read("sitl.json"), read("relay.json")
+    touchdowns = truth.get("touchdowns", [])
+    first = touchdowns[0] if touchdowns else None
+    impact = abs(first["impact_m_s"]) if first else None
+    return {
+        "cell": cell.name,
+        "guidance": guidance,
+        "seed": seed,
+        "companion_rc": rc,
+        "companion_outcome": summary.get("outcome", "none"),
+        "reason": summary.get("reason", ""),
+        "touchdown": first is not None,
+        "v_rel_z": impact,
+        "d_xy": first["offset_m"] if first else None,
+        "touchdown_mode": first["mode"] if first else None,
+        "success": bool(first and first["mode"] == "GUIDED" and impact <= UNSAFE_M_S and first["offset_m"] <= 0.5),
+        "unsafe": bool(first and impact > UNSAFE_M_S),
+        "unsafe_guided": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED"),
+        "blind": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED" and _blind(summary)),
+        "aborted": summary.get("outcome") == "aborted",
+        "holds": summary.get("safety_events", {}).get("hold", 0),
+        "nonfinite_setpoints": truth.get("counters", {}).get("nonfinite_setpoints", 0),
+        "relay": relay_stats,
+        "wall_s": wall,
+    }
+
+
+def _blind(summary: dict) -> bool:
+    """The companion's last command before contact was built on stale data (or none)."""
+    at = summary.get("at_touchdown")
+    if not at:
+        return True  # the companion never saw the touchdown coming
+    vehicle, ship = at.get("vehicle_age_s"), at.get("ship_age_s")
+    return at.get("verdict") != "ok" or vehicle is None or ship is None or vehicle > 0.5 or ship > 1.5
+
+
+def table(rows: list[dict], cells: list[Cell], laws: list[str]) -> list[str]:
+    lines = [
+        "| cell | guidance | n | success | mean v_rel_z | max v_rel_z | aborts | unsafe | unsafe, blind "
+        "| non-finite sent |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for cell in cells:
+        for law in laws:
+            rs = [r for r in rows if r["cell"] == cell.name and r["guidance"] == law]
+            if not rs:
+                continue
+            v = [r["v_rel_z"] for r in rs if r["v_rel_z"] is not None]
+            lines.append(
+                f"| {cell.name} | {law} | {len(rs)} | {sum(r['success'] for r in rs) / len(rs):.0%} | "
+                + (f"{mean(v):.2f} | {max(v):.2f}" if v else "- | -")
+                + f" | {sum(r['aborted'] for r in rs)} | {sum(r['unsafe'] for r in rs)} "
+                f"| {sum(r['blind'] for r in rs)} | {sum(r['nonfinite_setpoints'] for r in rs)} |"
+            )
+    return lines
+
+
+def write_doc(doc: Path, lines: list[str], command: str) -> None:
+    block = "\n".join([BEGIN, f"Reproduce: `{command}`", "", *lines, END])
+    text = doc.read_text() if doc.exists() else f"# Reliability\n\n{BEGIN}\n{END}\n"
+    if BEGIN not in text or END not in text:
+        text += f"\n{BEGIN}\n{END}\n"
+    head, rest = text.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    write_text_atomic(doc, head + block + tail)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--guidance", nargs="+", default=["ppo", "pid-rel"])
+    p.add_argument("--cells", default="all", help="all, or cell names separated by ';'")
+    p.add_argument("--reduced", action="store_true", help="the CI size: 3 cells, 2 episodes, ppo only")
+    p.add_argument("--speedup", type=float, default=10.0)
+    p.add_argument("--ship", default="paper")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--timeout", type=float, default=120.0, help="wall seconds per landing")
+    p.add_argument("--out", type=Path, default=REPO / "runs" / "fault_matrix")
+    p.add_argument("--keep", action="store_true", help="keep each landing's files under OUT/landings/")
+    p.add_argument("--doc", type=Path, help="write the table into this markdown file between the markers")
+    args = p.parse_args(argv)
+    if args.reduced:
+        cells = [c for c in CELLS if c.name in REDUCED]
+        args.episodes, args.guidance = min(args.episodes, 2), ["ppo"]
+    elif args.cells == "all":
+        cells = CELLS
+    else:
+        names = [n.strip() for n in args.cells.split(";")]
+        unknown = set(names) - {c.name for c in CELLS}
+        if unknown:
+            p.error(f"unknown cell(s): {sorted(unknown)}; known: {[c.name for c in CELLS]}")
+        cells = [c for c in CELLS if c.name in names]
+    args.out.mkdir(parents=True, exist_ok=True)
+    log = args.out / "landings.jsonl"
+    keep = args.out / "landings" if args.keep else None
+    done: list[dict] = []
+    if log.exists():
+        for line in log.read_text().splitlines():
+            try:
+                done.append(json.loads(line))
+            except ValueError:
+                continue  # a line cut short by a kill
+    have = {(r["cell"], r["guidance"], r["seed"]) for r in done}
+    todo = [
+        (cell, law, args.seed + i)
+        for cell in cells
+        for i in range(args.episodes)
+        for law in args.guidance
+        if (cell.name, law, args.seed + i) not in have
+    ]
+    print(f"fault matrix: {len(todo)} landings to fly ({len(have)} already in {log})", flush=True)
+    with open(log, "a") as f, ThreadPoolExecutor(max(args.jobs, 1)) as pool:
+        run = (args.speedup, args.ship, args.timeout, keep)
+        futures = [pool.submit(run_landing, c, law, s, *run) for c, law, s in todo]
+        for i, fut in enumerate(futures, 1):
+            row = fut.result()
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+            done.append(row)
+            print(
+                f"[{i}/{len(todo)}] {row['cell']:<34} {row['guidance']:<8} seed {row['seed']:<3} "
+                f"{row['companion_outcome']:<8} v_rel_z {row['v_rel_z']}  ({row['wall_s']:.1f} s)",
+                flush=True,
+            )
+    keys = {(c.name, law, args.seed + i) for c in cells for law in args.guidance for i in range(args.episodes)}
+    rows = [r for r in done if (r["cell"], r["guidance"], r["seed"]) in keys]
+    lines = table(rows, cells, args.guidance)
+    command = "python -m tools.fault_matrix " + " ".join(argv if argv is not None else sys.argv[1:])
+    write_text_atomic(args.out / "table.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    if args.doc:
+        write_doc(args.doc, lines, command.strip())
+    unsafe, blind = sum(r["unsafe"] for r in rows), sum(r["blind"] for r in rows)
+    nonfinite = sum(r["nonfinite_setpoints"] for r in rows)
+    print(f"unsafe touchdowns: {unsafe}, blind (stale data): {blind}; non-finite setpoints received: {nonfinite}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
