@@ -191,7 +191,7 @@ class Companion:
         elif mtype == "GLOBAL_POSITION_INT":
             # stamped by the beacon's clock mapped onto vehicle time, not by arrival
             stamp = self.ship_clock.to_local(msg.time_boot_ms / 1000.0, now)
-            ok = self.ship.on_global_position(
+            ok = stamp is not None and self.ship.on_global_position(
                 min(stamp, now),
                 msg.lat / 1e7,
                 msg.lon / 1e7,

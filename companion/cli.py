@@ -22,13 +22,13 @@ import time
 from dataclasses import fields, replace
 from pathlib import Path
 
-import dacite
 import yaml
 
 from companion.app import STREAMS_HZ, Companion, CompanionConfig
 from companion.guidance import make_guidance
 from companion.link import LinkError, MavlinkLink, signing_key
 from companion.policy import SHIPPED_POLICY, PolicyFileError, load_policy
+from vsqp_common.config import strict_from_dict
 from vsqp_common.files import write_json_atomic
 from vsqp_common.signing import counters
 
@@ -63,12 +63,7 @@ def load_config(path: Path | None, overrides: dict) -> CompanionConfig:
             raise ValueError(f"{path}: {exc}") from None
         if not isinstance(data, dict):
             raise ValueError(f"{path}: expected a mapping of companion settings")
-    try:
-        cfg = dacite.from_dict(CompanionConfig, data, config=dacite.Config(strict=True))
-    except dacite.UnexpectedDataError as exc:
-        raise ValueError(f"{path}: unknown key(s): {', '.join(sorted(exc.keys))}") from None
-    except (dacite.DaciteError, TypeError) as exc:
-        raise ValueError(f"{path}: {exc}") from None
+    cfg = strict_from_dict(CompanionConfig, data, str(path))
     names = {f.name for f in fields(CompanionConfig)}
     return replace(cfg, **{k: v for k, v in overrides.items() if k in names and v is not None})
 

@@ -108,18 +108,29 @@ class ClockOffset:
     A stamp that runs backwards (the other system rebooted) restarts the estimate.
     """
 
+    JUMP_S = 5.0  # a stamp this far off the mapping is a stray packet or a spoof...
+    RESTART_SAMPLES = 5  # ...unless this many consistent ones say the other clock restarted
+
     def __init__(self, window: int = 100):
         self.window = window
         self._diffs: list[float] = []
-        self._last_stamp = -math.inf
+        self._pending: list[float] = []
 
-    def to_local(self, stamp_s: float, arrival_s: float) -> float:
+    def to_local(self, stamp_s: float, arrival_s: float) -> float | None:
+        """The stamp on the local clock, or None for a stamp that jumps off the mapping."""
         if not finite(stamp_s, arrival_s):
-            return arrival_s
-        if stamp_s + 1.0 < self._last_stamp:
-            self._diffs.clear()
-        self._last_stamp = stamp_s
-        self._diffs.append(arrival_s - stamp_s)
+            return None
+        diff = arrival_s - stamp_s
+        if self._diffs and abs(diff - min(self._diffs)) > self.JUMP_S:
+            if self._pending and abs(diff - self._pending[-1]) < 1.0:
+                self._pending.append(diff)
+            else:
+                self._pending = [diff]
+            if len(self._pending) < self.RESTART_SAMPLES:
+                return None
+            self._diffs = self._pending[:-1]  # the other system restarted its clock
+        self._pending = []
+        self._diffs.append(diff)
         if len(self._diffs) > self.window:
             self._diffs.pop(0)
         return stamp_s + min(self._diffs)
@@ -220,6 +231,8 @@ class ShipEstimator:
 
     MAX_SPEED_M_S = 20.0  # a pad moving faster than this is a bad fix or a spoof
     JUMP_MARGIN_M = 2.0
+    MAX_RANGE_M = 20_000.0  # a pad farther than this from the EKF origin is garbage
+    REACQUIRE_FIXES = 5  # consistent fixes off the track that replace it (the track was wrong)
     ACC_SMOOTHING = 0.5  # low-pass factor on the velocity-difference acceleration
 
     def __init__(self) -> None:
@@ -227,6 +240,7 @@ class ShipEstimator:
         self.last: Kinematic | None = None
         self.rejected = 0
         self.acc_samples = 0
+        self._off_track: list[Kinematic] = []
 
     def set_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> bool:
         if not finite(lat_deg, lon_deg, alt_m) or abs(lat_deg) > 90 or abs(lon_deg) > 180:
@@ -242,7 +256,7 @@ class ShipEstimator:
             return False
         n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt_m, *self.origin)
         pos, vel = np.array([n, e, d], float), np.array(vel_ned_m_s, float)
-        if np.max(np.abs(vel)) > self.MAX_SPEED_M_S:
+        if np.max(np.abs(vel)) > self.MAX_SPEED_M_S or np.max(np.abs(pos)) > self.MAX_RANGE_M:
             self.rejected += 1
             return False
         acc = np.zeros(3)
@@ -254,13 +268,31 @@ class ShipEstimator:
                 return False
             if np.linalg.norm(pos - expected) > self.MAX_SPEED_M_S * dt + self.JUMP_MARGIN_M:
                 self.rejected += 1  # an implausible jump: keep the track, count it
-                return False
+                if not self._consistent_off_track(Kinematic(t_s, pos, vel, acc)):
+                    return False
+                self._off_track = []  # the old track was the odd one out (a bad first fix)
+                self.last, self.acc_samples = None, 0
+                dt = math.inf
+            self._off_track = []
+        if self.last is not None:
             raw = (vel - self.last.vel_ned_m_s) / dt if dt < 1.0 else np.zeros(3)
             k = self.ACC_SMOOTHING if self.acc_samples else 0.0  # the first difference is taken as is
             acc = k * self.last.acc_ned_m_s2 + (1 - k) * raw
             self.acc_samples = self.acc_samples + 1 if dt < 1.0 else 0
         self.last = Kinematic(t_s, pos, vel, acc)
         return True
+
+    def _consistent_off_track(self, fix: Kinematic) -> bool:
+        """Keep fixes that disagree with the track; True once REACQUIRE_FIXES of them agree
+        with each other (each a plausible move from the one before)."""
+        prev = self._off_track[-1] if self._off_track else None
+        dt = fix.t_s - prev.t_s if prev is not None else 0.0
+        if prev is None or not (
+            0 < dt < 2.0 and np.linalg.norm(fix.pos_ned_m - prev.predict(fix.t_s).pos_ned_m) <= self.MAX_SPEED_M_S * dt
+        ):
+            self._off_track = []
+        self._off_track.append(fix)
+        return len(self._off_track) >= self.REACQUIRE_FIXES
 
     def age_s(self, now_s: float) -> float:
         return math.inf if self.last is None else now_s - self.last.t_s

@@ -25,6 +25,7 @@ provide is refused with a :class:`PolicyFileError` naming the file and the probl
 from __future__ import annotations
 
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -123,7 +124,7 @@ def load_policy(path: str | Path = SHIPPED_POLICY) -> Policy:
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, zlib.error, EOFError, KeyError) as exc:
         raise PolicyFileError(f"{path}: not a readable policy file ({exc})") from None
     try:
         fmt = str(data["format"])

@@ -36,7 +36,6 @@ from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
-import dacite  # noqa: E402
 import numpy as np  # noqa: E402
 import pymap3d  # noqa: E402
 import yaml  # noqa: E402
@@ -47,6 +46,7 @@ if __package__ in (None, ""):  # run as a script: python sitl/vsqp_sitl.py
 
 from sitl.autopilot import FORCE_DISARM_MAGIC, MODES, Autopilot, Params  # noqa: E402
 from sitl.ship import RecordedShip, TabulatedShip, load_record_csv, make_ship  # noqa: E402
+from vsqp_common.config import strict_from_dict  # noqa: E402
 from vsqp_common.files import write_json_atomic  # noqa: E402
 from vsqp_common.signing import KeyFileError, counters, harden, read_key_file  # noqa: E402
 
@@ -157,12 +157,7 @@ def load_sitl_config(path: str | Path, **overrides: Any) -> SitlConfig:
     for key in ("out", "master"):
         if isinstance(data.get(key), str):
             data[key] = [data[key]]
-    try:
-        return dacite.from_dict(SitlConfig, data, config=dacite.Config(strict=True, cast=[tuple]))
-    except dacite.UnexpectedDataError as exc:
-        raise SitlConfigError(f"{path}: unknown key(s): {', '.join(sorted(exc.keys))}") from None
-    except (dacite.DaciteError, TypeError) as exc:
-        raise SitlConfigError(f"{path}: {exc}") from None
+    return strict_from_dict(SitlConfig, data, str(path), SitlConfigError)
 
 
 def make_sitl_ship(spec: str, horizon_s: float, seed: int):

@@ -126,9 +126,9 @@ def test_step_limit_truncates():
 
 
 def test_config_rejects_unknown_and_bad_values():
-    with pytest.raises(ValueError, match="unknown env config key.*shipp"):
+    with pytest.raises(ValueError, match="env config: unknown key.*shipp"):
         env_config({"shipp": "paper"})
-    with pytest.raises(ValueError, match="unknown env config key.*k7"):
+    with pytest.raises(ValueError, match="env config: unknown key.*k7"):
         env_config({"reward": {"k7": 1.0}})
     with pytest.raises(ValueError, match="unknown ship scenario"):
         make_vec_env(2, ship="ocean")

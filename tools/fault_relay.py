@@ -47,10 +47,10 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import dacite
 import yaml
 from pymavlink import mavutil
 
+from vsqp_common.config import strict_from_dict
 from vsqp_common.files import write_json_atomic
 
 mavlink = mavutil.mavlink
@@ -101,17 +101,10 @@ def parse_spec(data: Any, origin: str = "spec") -> dict[str, Faults]:
     unknown = set(data) - {"down", *CHANNELS}
     if unknown:
         raise FaultSpecError(f"{origin}: unknown channel(s): {', '.join(sorted(map(str, unknown)))}")
-    cfg = dacite.Config(strict=True, cast=[tuple])
     out: dict[str, Faults] = {}
     for ch in ("down", *CHANNELS):
-        if data.get(ch) is None:
-            continue
-        try:
-            out[ch] = dacite.from_dict(Faults, data[ch], config=cfg)
-        except dacite.UnexpectedDataError as exc:
-            raise FaultSpecError(f"{origin}: {ch}: unknown key(s): {', '.join(sorted(exc.keys))}") from None
-        except (dacite.DaciteError, TypeError) as exc:
-            raise FaultSpecError(f"{origin}: {ch}: {exc}") from None
+        if data.get(ch) is not None:
+            out[ch] = strict_from_dict(Faults, data[ch], f"{origin}: {ch}", FaultSpecError)
     down = out.pop("down", Faults())
     return {ch: out.get(ch, down if ch.startswith("down") else Faults()) for ch in CHANNELS}
 

@@ -69,7 +69,6 @@ from dataclasses import asdict, dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-import dacite
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
@@ -78,6 +77,7 @@ from companion.observation import ACTION_DIM, action_to_accel, build_observation
 from sitl.ship import PadState, PaperShipConfig, make_ship
 from sitl.vehicle import VehicleBatch
 from training.rewards import POS_H, RewardConfig, distances, step_reward
+from vsqp_common.config import strict_from_dict
 
 _NO_INFO = MappingProxyType({})
 OUTCOMES = ("landed", "crashed", "out_of_bounds", "timeout", "aborted")
@@ -136,12 +136,7 @@ def env_config(data: dict[str, Any] | EnvConfig | None = None, **overrides: Any)
             merged[key] = asdict(merged[key])
     if isinstance(merged.get("ship"), list):
         merged["ship"] = tuple(merged["ship"])
-    try:
-        return dacite.from_dict(EnvConfig, merged, config=dacite.Config(strict=True))
-    except dacite.UnexpectedDataError as exc:
-        raise ValueError(f"unknown env config key(s): {', '.join(sorted(exc.keys))}") from None
-    except dacite.DaciteError as exc:
-        raise ValueError(f"bad env config: {exc}") from None
+    return strict_from_dict(EnvConfig, merged, "env config")
 
 
 class LandingCore:

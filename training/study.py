@@ -30,11 +30,11 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import dacite
 import numpy as np
 import yaml
 
 from training.train import ConfigError, load_train_config
+from vsqp_common.config import strict_from_dict
 from vsqp_common.files import write_json_atomic, write_text_atomic
 
 
@@ -58,13 +58,9 @@ class Study:
 def load_study(path: Path) -> Study:
     try:
         data = yaml.safe_load(path.read_text())
-        study = dacite.from_dict(Study, data, config=dacite.Config(strict=True, cast=[tuple]))
     except (OSError, yaml.YAMLError) as exc:
         raise ConfigError(f"{path}: {exc}") from None
-    except dacite.UnexpectedDataError as exc:
-        raise ConfigError(f"{path}: unknown key(s): {', '.join(sorted(exc.keys))}") from None
-    except (dacite.DaciteError, TypeError) as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+    study = strict_from_dict(Study, data, str(path), ConfigError)
     for cfg in study.configs:
         load_train_config(cfg)  # fail early, naming the bad file
     return study

@@ -28,11 +28,11 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import dacite
 import numpy as np
 import yaml
 
 from training.env import EnvConfig, env_config, make_vec_env
+from vsqp_common.config import strict_from_dict
 from vsqp_common.files import write_json_atomic, write_text_atomic
 
 
@@ -105,9 +105,6 @@ class TrainConfig:
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
 
 
-_DACITE = dacite.Config(strict=True, cast=[tuple])
-
-
 def train_config(data: dict[str, Any] | None, name: str = "<config>") -> TrainConfig:
     """A TrainConfig from a YAML-style dict; errors name ``name`` and the bad key."""
     data = dict(data or {})
@@ -120,17 +117,15 @@ def train_config(data: dict[str, Any] | None, name: str = "<config>") -> TrainCo
         raise ConfigError(f"{name}: env: {exc}") from None
     blocks = {}
     for key, cls in (("ppo", PPOConfig), ("run", RunConfig)):
-        try:
-            blocks[key] = dacite.from_dict(cls, data.get(key) or {}, config=_DACITE)
-            if key == "run":
-                from training.rewards import RewardConfig
+        blocks[key] = strict_from_dict(cls, data.get(key), f"{name}: {key}", ConfigError)
+        if key == "run":
+            from training.rewards import RewardConfig
 
-                for stage in blocks[key].stages:
-                    RewardConfig(**{**asdict(env.reward), **stage.reward})  # unknown keys fail here
-        except dacite.UnexpectedDataError as exc:
-            raise ConfigError(f"{name}: {key}: unknown key(s): {', '.join(sorted(exc.keys))}") from None
-        except (dacite.DaciteError, ValueError, TypeError) as exc:
-            raise ConfigError(f"{name}: {key}: {exc}") from None
+            for stage in blocks[key].stages:
+                try:
+                    RewardConfig(**{**asdict(env.reward), **dict(stage.reward)})  # unknown keys fail here
+                except (TypeError, ValueError) as exc:
+                    raise ConfigError(f"{name}: run: stages: {exc}") from None
     return TrainConfig(env=env, **blocks)
 
 

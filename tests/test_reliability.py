@@ -1,0 +1,156 @@
+"""Fault injection, fuzzing and crash-safe outputs (reduced sizes of the tools' full runs)."""
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from pymavlink import mavutil
+
+from tests.conftest import REPO
+from tests.sitl_harness import free_udp_port
+from tools import fault_matrix, fuzz
+from tools.fault_relay import CHANNELS, Channel, Faults, FaultSpecError, frame_source, parse_spec
+from vsqp_common.files import write_json_atomic
+
+mavlink = mavutil.mavlink
+
+
+def offer_many(faults, n=20000, dt_s=0.01, clock=None, seed=1):
+    ch = Channel(faults, random.Random(seed))
+    out = [ch.offer(bytes([0xFD, 9, 0, 0, i % 256, 1, 1, 0, 0, 0]), i * dt_s, clock) for i in range(n)]
+    return ch, out
+
+
+def test_random_loss_rate_and_latency():
+    ch, out = offer_many(Faults(loss=0.1, latency_s=0.05, jitter_s=0.01))
+    delivered = [d for o in out for d, _ in o]
+    assert 0.09 < ch.stats.dropped_loss / ch.stats.packets < 0.11
+    assert min(delivered) >= 0.05 and max(delivered) <= 0.06
+
+
+def test_bursty_loss_fraction_and_bursts():
+    ch, out = offer_many(Faults(burst_s=0.5, burst_every_s=4.5), n=50000)
+    lost = [not o for o in out]
+    assert 0.07 < sum(lost) / len(lost) < 0.13  # 0.5 / (0.5 + 4.5)
+    runs, run = [], 0
+    for x in lost:
+        if x:
+            run += 1
+        elif run:
+            runs.append(run)
+            run = 0
+    assert 30 < sum(runs) / len(runs) < 70  # mean burst about 0.5 s of 10 ms packets
+
+
+def test_silent_window_and_duplicate_reorder_corrupt():
+    ch = Channel(Faults(silent=((1.0, 2.0),)), random.Random(0))
+    assert ch.offer(b"x", 0.0, 0.5) and not ch.offer(b"x", 0.0, 1.5) and ch.offer(b"x", 0.0, 3.0)
+    assert ch.offer(b"x", 0.0, None)  # the window's clock has not started
+    ch, out = offer_many(Faults(duplicate=0.2, reorder=0.1, corrupt=0.1))
+    assert 0.18 < ch.stats.duplicated / ch.stats.packets < 0.22
+    assert ch.stats.reordered > 0 and ch.stats.corrupted > 0
+    assert any(d >= 0.05 for o in out for d, _ in o)  # held back, so later ones overtake
+
+
+def test_spec_is_strict_and_frames_are_classified():
+    spec = parse_spec({"down": {"loss": 0.1}, "down_ship": {"silent": [[3, 1]]}})
+    assert spec["down_vehicle"].loss == 0.1 and spec["down_ship"].silent == ((3, 1),) and spec["up"] == Faults()
+    assert set(spec) == set(CHANNELS)
+    with pytest.raises(FaultSpecError, match="unknown key.*lsos"):
+        parse_spec({"up": {"lsos": 0.1}})
+    with pytest.raises(FaultSpecError, match="unknown channel"):
+        parse_spec({"sideways": {}})
+    with pytest.raises(FaultSpecError, match="probability"):
+        parse_spec({"up": {"loss": 1.5}})
+    enc = mavlink.MAVLink(None, srcSystem=17, srcComponent=1)
+    frame = bytes(mavlink.MAVLink_global_position_int_message(0, 0, 0, 0, 0, 0, 0, 0, 0).pack(enc))
+    assert frame_source(frame) == (17, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+    assert frame_source(b"\x00garbage") == (None, None)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_reduced_fault_matrix(tmp_path):
+    doc = tmp_path / "reliability.md"
+    doc.write_text("# R\n\nbefore\n<!-- fault-matrix:begin -->\nold\n<!-- fault-matrix:end -->\nafter\n")
+    assert fault_matrix.main(["--reduced", "--jobs", "1", "--out", str(tmp_path / "fm"), "--doc", str(doc)]) == 0
+    rows = [json.loads(line) for line in (tmp_path / "fm" / "landings.jsonl").read_text().splitlines()]
+    assert len(rows) == 6 and {r["cell"] for r in rows} == set(fault_matrix.REDUCED)
+    assert all(r["companion_rc"] in (0, 1) for r in rows)  # a result each time, never a crash
+    assert sum(r["blind"] for r in rows) == 0 and sum(r["nonfinite_setpoints"] for r in rows) == 0
+    for r in rows:
+        if r["cell"] == "loss 10% latency 50 ms":
+            assert 0.05 < r["relay"]["down_vehicle"]["dropped_loss"] / r["relay"]["down_vehicle"]["packets"] < 0.15
+        if r["cell"] == "beacon dropout 3 s":
+            assert r["relay"]["down_ship"]["dropped_silent"] > 0 and r["holds"] > 0  # it held while blind
+    text = doc.read_text()
+    assert "before" in text and "after" in text and "old" not in text and "| beacon dropout 3 s | ppo |" in text
+    # resumable: a second run flies nothing new
+    assert fault_matrix.main(["--reduced", "--out", str(tmp_path / "fm")]) == 0
+    assert len((tmp_path / "fm" / "landings.jsonl").read_text().splitlines()) == 6
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_fuzz_during_a_landing_crashes_nothing():
+    result = fuzz.run(packets=3000, rate_hz=1500, speedup=5, seed=3)
+    assert result["crashes"] == 0, result
+    assert result["companion"]["outcome"] in ("landed", "crashed", "aborted") and not result["companion"]["traceback"]
+    assert result["sitl"]["alive_throughout"] and result["sitl"]["acked_after_flood"]
+    msgs = result["companion"]["messages"]
+    assert msgs["foreign"] > 0 and msgs["rejected"] > 0  # foreign systems ignored, bad values counted
+    assert result["sitl"]["counters"]["bad_packets"] > 0
+
+
+def test_atomic_json_keeps_the_old_file_when_a_write_fails(tmp_path, monkeypatch):
+    path = tmp_path / "out.json"
+    write_json_atomic(path, {"a": 1})
+
+    def boom(*args):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", boom)
+    with pytest.raises(OSError):
+        write_json_atomic(path, {"a": 2})
+    assert json.loads(path.read_text()) == {"a": 1}
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_sigkill_mid_flight_leaves_the_logs_readable(tmp_path):
+    port = free_udp_port()
+    sitl_log = tmp_path / "sitl.tlog"
+    sitl = subprocess.Popen(
+        [sys.executable, "sitl/vsqp_sitl.py", "--out", f"udp:127.0.0.1:{port}", "--speedup", "2"]
+        + ["--tlog", str(sitl_log), "--report-json", str(tmp_path / "sitl.json")],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    comp = subprocess.Popen(
+        [sys.executable, "-m", "companion.cli", "--connect", f"udp:127.0.0.1:{port}", "--quiet"]
+        + ["--log", str(tmp_path / "log")],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    flight = tmp_path / "log" / "flight.tlog"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (flight.exists() and flight.stat().st_size > 20000):
+        time.sleep(0.05)  # polling a condition: the companion is mid-flight
+    comp.send_signal(signal.SIGKILL)
+    sitl.send_signal(signal.SIGKILL)
+    comp.wait(timeout=10)
+    sitl.wait(timeout=10)
+    for log in (flight, sitl_log):
+        reader = mavutil.mavlink_connection(str(log))
+        types = set()
+        while (m := reader.recv_msg()) is not None:
+            types.add(m.get_type())
+        assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED" if log == flight else "LOCAL_POSITION_NED"} <= types
+    assert "landing with" in (tmp_path / "log" / "companion.log").read_text()  # line-buffered, nothing lost
