@@ -173,3 +173,34 @@ def test_sb3_ppo_learns_a_few_steps_on_the_vec_env():
     model = PPO("MlpPolicy", vec, n_steps=32, batch_size=256, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=16 * 32 * 2)
     assert model.num_timesteps >= 1024
+
+
+def test_beacon_pad_observation_is_what_the_companion_estimates():
+    """pad_observation: beacon gives the policy the pad acceleration the companion's
+    ShipEstimator makes from the beacon's cm/s velocities, not the model's exact one."""
+    import pymap3d
+
+    from companion.estimator import ShipEstimator
+    from companion.observation import PAD_ACC_D, PAD_VEL_D
+
+    origin = (51.9, 3.5, 5.0)
+    core = LandingCore(1, EnvConfig(ship="paper", observation="deck12-v1"), seeds=[3])
+    core.reset_envs(np.array([0]))
+    est = ShipEstimator()
+    est.set_origin(*origin)
+    for i in range(30):
+        if i:
+            core.step(np.zeros((1, 3)))
+        pad = core.pad
+        lat, lon, alt = pymap3d.ned2geodetic(*pad.pos_ned_m[0], *origin)
+        assert est.on_global_position(i * 0.1, lat, lon, alt, tuple(np.round(pad.vel_ned_m_s[0] * 100) / 100))
+        assert core.obs[0, PAD_ACC_D] == pytest.approx(est.last.acc_ned_m_s2[2], abs=1e-6)
+        assert core.obs[0, PAD_VEL_D] == pytest.approx(est.last.vel_ned_m_s[2], abs=1e-6)
+    exact = LandingCore(1, EnvConfig(ship="paper", observation="deck12-v1", pad_observation="exact"), seeds=[3])
+    exact.reset_envs(np.array([0]))
+    for _ in range(29):
+        exact.step(np.zeros((1, 3)))
+    assert exact.obs[0, PAD_ACC_D] == pytest.approx(exact.pad.acc_ned_m_s2[0, 2], abs=1e-5)
+    assert exact.obs[0, PAD_ACC_D] != pytest.approx(core.obs[0, PAD_ACC_D], abs=1e-4)
+    with pytest.raises(ValueError, match="pad_observation"):
+        EnvConfig(pad_observation="true")

@@ -154,3 +154,37 @@ def test_sigkill_mid_flight_leaves_the_logs_readable(tmp_path):
             types.add(m.get_type())
         assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED" if log == flight else "LOCAL_POSITION_NED"} <= types
     assert "landing with" in (tmp_path / "log" / "companion.log").read_text()  # line-buffered, nothing lost
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, *args], cwd=REPO, capture_output=True, text=True, timeout=120)
+
+
+def test_bad_files_get_one_clear_error_and_nothing_half_written(tmp_path):
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(b"PK\x03\x04 not really a zip")
+    summary = tmp_path / "summary.json"
+    done = _cli("-m", "companion.cli", "--connect", "udp:127.0.0.1:1", "--policy", str(corrupt))
+    assert done.returncode == 2 and "corrupt.npz" in done.stderr and "Traceback" not in done.stderr
+    assert not summary.exists()
+
+    bad_yaml = tmp_path / "sitl.yaml"
+    bad_yaml.write_text("speedup: fast\nshipp: paper\n")
+    done = _cli("sitl/vsqp_sitl.py", "--config", str(bad_yaml))
+    assert done.returncode == 2 and "sitl.yaml" in done.stderr and "shipp" in done.stderr
+
+    bad_csv = tmp_path / "deck.csv"
+    bad_csv.write_text("time_s,heave_m\n0,0.1\n0.1,nan\n")
+    out = tmp_path / "eval.json"
+    done = _cli("-m", "training.eval_cli", "--guidance", "pid-rel", "--scenario", f"csv:{bad_csv}", "--json", str(out))
+    assert done.returncode == 2 and "deck.csv:3" in done.stderr and not out.exists()
+
+    spec = tmp_path / "faults.yaml"
+    spec.write_text("up: {loss: 0.1, lag: 3}\n")
+    done = _cli("-m", "tools.fault_relay", "--listen", "127.0.0.1:0", "--to", "127.0.0.1:1", "--spec", str(spec))
+    assert done.returncode == 2 and "faults.yaml: up: unknown key(s): lag" in done.stderr
+
+    train = tmp_path / "train.yaml"
+    train.write_text("env: {observation: deck12-v1}\nppo: [1, 2]\n")
+    done = _cli("-m", "training.train", "--config", str(train), "--out", str(tmp_path / "run"))
+    assert done.returncode == 2 and "train.yaml: ppo" in done.stderr and not (tmp_path / "run").exists()

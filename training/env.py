@@ -73,6 +73,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
+from companion.estimator import ShipEstimator
 from companion.observation import ACTION_DIM, action_to_accel, build_observation, get_layout
 from sitl.ship import PadState, PaperShipConfig, make_ship
 from sitl.vehicle import VehicleBatch
@@ -83,6 +84,14 @@ _NO_INFO = MappingProxyType({})
 OUTCOMES = ("landed", "crashed", "out_of_bounds", "timeout", "aborted")
 METRICS = ("v_dz", "v_rel_z", "d_xy", "ttc")
 N, E, D = 0, 1, 2
+
+
+BEACON_ACC_SMOOTHING = ShipEstimator.ACC_SMOOTHING
+
+
+def beacon_velocity(vel_ned_m_s: np.ndarray) -> np.ndarray:
+    """A velocity as GLOBAL_POSITION_INT carries it: whole cm/s."""
+    return np.round(vel_ned_m_s * 100.0) / 100.0
 
 
 @dataclass(frozen=True)
@@ -113,9 +122,16 @@ class EnvConfig:
     """Domain randomisation: per-episode gain of the vehicle response, U(1 - s, 1 + s)."""
     model_lag_max_s: float = 0.0
     """Domain randomisation: per-episode extra first-order lag on the command, U(0, max) s."""
+    pad_observation: str = "beacon"
+    """``beacon``: the policy sees the pad velocity as the ship beacon sends it (1 cm/s
+    steps) and the pad acceleration as the companion estimates it from those velocities
+    (``companion.estimator.ShipEstimator``: differences at the guidance rate, low-passed
+    by 0.5). ``exact``: the model's exact values (what the policy can never have in flight)."""
 
     def __post_init__(self) -> None:
         get_layout(self.observation)
+        if self.pad_observation not in ("beacon", "exact"):
+            raise ValueError(f"pad_observation must be 'beacon' or 'exact', got {self.pad_observation!r}")
         if not (self.dt_s > 0 and self.max_episode_s >= self.dt_s):
             raise ValueError("dt_s must be positive and max_episode_s at least one step")
         if self.physics_substeps < 1:
@@ -158,6 +174,10 @@ class LandingCore:
         self.obs = np.zeros((self.n, self.layout.size), dtype=np.float32)
         # Pad kinematics at the slots' current times (for guidance laws and logging).
         self.pad = PadState(np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros((self.n, 3)))
+        # The pad as the companion sees it (pad_observation: beacon): quantised velocity, estimated acceleration.
+        self.pad_vel_seen = np.zeros((self.n, 3))
+        self.pad_acc_seen = np.zeros((self.n, 3))
+        self.pad_acc_samples = np.zeros(self.n, dtype=np.int64)
         self.rngs: list[np.random.Generator] = []
         self.seed(seeds)
 
@@ -199,9 +219,28 @@ class LandingCore:
         self.steps[index] = 0
         self.returns[index] = 0.0
         self.dist[:, index] = distances(pos - pad.pos_ned_m, vel - pad.vel_ned_m_s)
+        self.pad_vel_seen[index] = beacon_velocity(pad.vel_ned_m_s)
+        self.pad_acc_seen[index] = 0.0
+        self.pad_acc_samples[index] = 0
+        seen = self.pad_seen()
         self.obs[index] = build_observation(
-            self.layout, pos, vel, acc, pad.pos_ned_m, pad.vel_ned_m_s, pad.acc_ned_m_s2
+            self.layout, pos, vel, acc, seen.pos_ned_m[index], seen.vel_ned_m_s[index], seen.acc_ned_m_s2[index]
         )
+
+    def pad_seen(self) -> PadState:
+        """The pad as the policy observes it (``pad_observation``)."""
+        if self.cfg.pad_observation == "exact":
+            return self.pad
+        return PadState(self.pad.pos_ned_m, self.pad_vel_seen, self.pad_acc_seen)
+
+    def _beacon_update(self) -> None:
+        """One beacon fix per guidance step, estimated as ShipEstimator does."""
+        vel = beacon_velocity(self.pad.vel_ned_m_s)
+        raw = (vel - self.pad_vel_seen) / self.cfg.dt_s
+        k = np.where(self.pad_acc_samples > 0, BEACON_ACC_SMOOTHING, 0.0)[:, None]
+        self.pad_acc_seen = k * self.pad_acc_seen + (1.0 - k) * raw
+        self.pad_acc_samples += 1
+        self.pad_vel_seen = vel
 
     def step(self, action: np.ndarray) -> dict[str, np.ndarray]:
         """Advance every slot by one guidance step; returns the per-slot step result."""
@@ -214,6 +253,8 @@ class LandingCore:
         for _ in range(cfg.physics_substeps):
             self.vehicle.step(accel_des, input_gain=gain)
         pad = self.pad = self.ship.advance(cfg.dt_s)
+        if cfg.pad_observation == "beacon":
+            self._beacon_update()
         self.t_s += cfg.dt_s
         self.steps += 1
         v_pos, v_vel, v_acc = self.vehicle.pos_ned_m, self.vehicle.vel_ned_m_s, self.vehicle.accel_ned_m_s2
@@ -248,8 +289,9 @@ class LandingCore:
         )
         self.returns += reward
         self.dist = dist
+        seen = self.pad_seen()
         build_observation(
-            self.layout, v_pos, v_vel, v_acc, pad.pos_ned_m, pad.vel_ned_m_s, pad.acc_ned_m_s2, out=self.obs
+            self.layout, v_pos, v_vel, v_acc, seen.pos_ned_m, seen.vel_ned_m_s, seen.acc_ned_m_s2, out=self.obs
         )
         return {
             "reward": reward,

@@ -1,6 +1,7 @@
 """Figures of the paper's kind, with matplotlib (Agg backend, files only).
 
 - :func:`box_plots`: v_dz, d_xy and ttc per configuration (paper Figs. 5, 6, 8).
+- :func:`seed_spread_plot`: per-seed means per configuration with median and IQR.
 - :func:`trajectory_plot`: height above the pad over time, coloured by the vehicle's
   vertical speed, the touchdown marked with its impact velocity (paper Fig. 9).
 """
@@ -43,6 +44,28 @@ def box_plots(groups: Mapping[str, Sequence[Mapping[str, Any]]], path: Path, tit
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
         ax.tick_params(axis="x", rotation=30)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def seed_spread_plot(per_seed: Mapping[str, Mapping[str, Sequence[float]]], path: Path, title: str = "") -> Path:
+    """Across seeds: each seed's mean per configuration (dots), the median (bar) and the
+    inter-quartile range (whisker); ``per_seed[label][metric]`` holds one mean per seed."""
+    fig, axes = plt.subplots(1, len(BOX_METRICS), figsize=(4.2 * len(BOX_METRICS), 4.0))
+    labels = list(per_seed)
+    x = np.arange(len(labels))
+    for ax, (key, ylabel) in zip(axes, BOX_METRICS, strict=True):
+        for i, label in enumerate(labels):
+            v = np.array([m for m in per_seed[label].get(key, []) if m is not None and np.isfinite(m)], dtype=float)
+            if not v.size:
+                continue
+            q1, med, q3 = np.percentile(v, [25, 50, 75])
+            ax.errorbar([i], [med], yerr=[[med - q1], [q3 - med]], fmt="_", markersize=18, capsize=6, color="k")
+            ax.plot(np.full(v.size, i) + np.linspace(-0.12, 0.12, v.size), v, "o", alpha=0.6)
+        ax.set_xticks(x, labels, rotation=30)
+        ax.set_ylabel(f"per-seed mean {ylabel}")
+        ax.grid(True, alpha=0.3)
     if title:
         fig.suptitle(title)
     return _save(fig, path)

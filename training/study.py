@@ -1,7 +1,7 @@
 """`vsqp-study`: train and evaluate a list of configs over several seeds, then compare.
 
     vsqp-study --study training/studies/rewards.yaml [--out runs/studies/rewards] [--workers 2]
-               [--total-timesteps N]
+               [--total-timesteps N] [--seeds 0,1,2] [--ray auto|ADDRESS]
 
 The study YAML::
 
@@ -14,15 +14,19 @@ The study YAML::
 
 Each trial (config x seed) is a ``vsqp-train`` run directory under the study folder;
 a trial whose ``eval.json`` exists is skipped, so a study resumes where it stopped.
-Every trial is evaluated on the very same episodes. The study writes ``table.md`` and
-``table.json`` (per config: median and inter-quartile range across seeds of each
-metric) and ``box.png`` (episodes of all seeds pooled per config).
+Every trial is evaluated on the very same episodes. Trials run in local processes by
+default, or as Ray tasks with ``--ray`` (:mod:`training.ray_backend`, the ``ray`` extra).
+The study writes ``table.md`` and ``table.json`` (per config: median and inter-quartile
+range across seeds of each metric), ``box.png`` (episodes of all seeds pooled per
+config: the paper's Figs. 5 and 6) and ``seeds.png`` (each seed's mean per config, with
+the median and inter-quartile range across seeds: the seed spread).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -66,6 +70,13 @@ def load_study(path: Path) -> Study:
     return study
 
 
+def _read(path: Path) -> str:
+    try:
+        return path.read_text()
+    except OSError:
+        return ""
+
+
 def trial_name(config: str, seed: int) -> str:
     return f"{Path(config).stem}_s{seed}"
 
@@ -77,6 +88,8 @@ def run_trial(config: str, seed: int, out: Path, total_timesteps: int | None, ev
 
     done = out / "eval.json"
     if not done.exists():
+        out.mkdir(parents=True, exist_ok=True)  # one line per training attempt: the process that ran it
+        write_text_atomic(out / "attempts.log", _read(out / "attempts.log") + f"{os.getpid()}\n")
         cfg = load_train_config(config)
         run_cfg = replace(
             cfg.run,
@@ -134,7 +147,7 @@ def _iqr_stats(values: list[float]) -> dict[str, float | None]:
 
 def compare(results: list[dict[str, Any]], study: Study, out: Path) -> dict[str, Any]:
     """Per config, across seeds: median and IQR of success rate and each metric's mean."""
-    from training.plots import box_plots
+    from training.plots import box_plots, seed_spread_plot
 
     table: dict[str, Any] = {}
     pooled: dict[str, list] = {}
@@ -171,6 +184,14 @@ def compare(results: list[dict[str, Any]], study: Study, out: Path) -> dict[str,
     write_text_atomic(out / "table.md", "\n".join(lines) + "\n")
     if any(pooled.values()):
         box_plots(pooled, out / "box.png", title=f"study {study.name} on {study.eval.scenario}")
+        per_seed = {
+            Path(c).stem: {
+                k: [r["summary"][k]["mean"] for r in results if r["config"] == c and "summary" in r]
+                for k in ("v_dz", "d_xy", "ttc")
+            }
+            for c in study.configs
+        }
+        seed_spread_plot(per_seed, out / "seeds.png", title=f"study {study.name}: spread across seeds")
     return table
 
 
@@ -199,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int)
     p.add_argument("--total-timesteps", type=int)
     p.add_argument("--seeds", help="comma-separated seeds, overriding the study's")
+    p.add_argument("--ray", metavar="auto|ADDRESS", help="run the trials as Ray tasks (pip install '.[ray]')")
     args = p.parse_args(argv)
     try:
         study = load_study(args.study)
@@ -208,7 +230,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vsqp-study: {exc}", file=sys.stderr)
         return 2
     out = args.out or Path("runs") / "studies" / study.name
-    result = run_study(study, out, args.workers, args.total_timesteps)
+    backend = local_backend
+    if args.ray:
+        from training.ray_backend import ray_backend
+
+        backend = ray_backend(args.ray)
+    try:
+        result = run_study(study, out, args.workers, args.total_timesteps, backend=backend)
+    except RuntimeError as exc:
+        print(f"vsqp-study: {exc}", file=sys.stderr)
+        return 2
     return 1 if result["failed"] else 0
 
 
