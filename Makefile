@@ -5,13 +5,19 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 SHIP_DATA ?= ../shared/data/ship_motion
 
-.PHONY: demo demo-offline test lint bench data results clean
+.PHONY: demo demo-offline test lint bench data results clean fault-matrix fuzz
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
+
+# The test suite also runs the Ray study backend (the optional extra; the demo does not need it).
+RAY_STAMP := $(VENV)/.installed-ray
+$(RAY_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[dev,ray]'
+	touch $(RAY_STAMP)
 
 # Measured ship records for evaluation (validation only, never training): runs/ship/*.csv
 runs/ship/usv.csv runs/ship/spotter.csv &: $(STAMP) tools/import_ship_data.py
@@ -29,7 +35,7 @@ demo-offline: $(STAMP)
 	-@$(MAKE) --no-print-directory data
 	$(PY) -m training.demo
 
-test: $(STAMP)
+test: $(RAY_STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m pytest -q
 
@@ -44,6 +50,13 @@ bench: $(STAMP)
 
 results: $(STAMP) data
 	$(PY) -m tools.make_results
+
+# Reliability: the fault matrix (SITL + fault relay + companion, docs/reliability.md) and the MAVLink fuzzer.
+fault-matrix: $(STAMP)
+	$(PY) -m tools.fault_matrix --episodes 20 --doc docs/reliability.md
+
+fuzz: $(STAMP)
+	$(PY) -m tools.fuzz --packets 20000 --json runs/fuzz.json
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache

@@ -15,7 +15,8 @@ aborted    the supervisor gave up: climb away and hand back to the autopilot
 Watchdogs, checked every guidance tick (vehicle time):
 
 - vehicle state older than ``vehicle_stale_s`` (0.5 s) or beacon older than
-  ``ship_stale_s`` (1.5 s): **hold**: brake the vehicle's own velocity to zero and push
+  ``ship_stale_s`` (0.6 s; 1.5 s let a descent at 1 m/s go on blind into the deck in the
+  fault matrix): **hold**: brake the vehicle's own velocity to zero and push
   nowhere (the issue's "zero relative acceleration" would keep a descent going towards a
   deck no longer seen); with the vehicle's own state stale, command zero acceleration.
   Still stale ``abort_after_s`` later: **abort** (climb, hand back).
@@ -53,7 +54,7 @@ class Verdict(StrEnum):
 @dataclass(frozen=True)
 class Limits:
     vehicle_stale_s: float = 0.5
-    ship_stale_s: float = 1.5
+    ship_stale_s: float = 0.6  # six beacon fixes at 10 Hz: blind descent ends within 0.6 s
     abort_after_s: float = 2.0
     fence_radius_m: float = 8.0
     fence_height_m: float = 30.0

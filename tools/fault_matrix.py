@@ -31,8 +31,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from statistics import mean
 
+from companion.supervisor import Limits
 from tools.demo import REPO, free_port
-from vsqp_common.files import write_text_atomic
+from vsqp_common.files import write_between, write_text_atomic
 
 UNSAFE_M_S = 0.5
 BEGIN, END = "<!-- fault-matrix:begin -->", "<!-- fault-matrix:end -->"
@@ -95,8 +96,11 @@ def run_landing(
         )
         t0 = time.monotonic()
         try:
+            law = ["--guidance", guidance]
+            if guidance.startswith("ppo:"):  # a candidate policy file
+                law = ["--guidance", "ppo", "--policy", guidance[4:]]
             rc = subprocess.call(
-                [py, "-m", "companion.cli", "--connect", f"udp:127.0.0.1:{comp_port}", "--guidance", guidance]
+                [py, "-m", "companion.cli", "--connect", f"udp:127.0.0.1:{comp_port}", *law]
                 + ["--quiet", "--summary-json", str(tmp / "summary.json"), "--timeout", str(timeout_s)]
                 + (["--log", str(tmp / "log")] if keep is not None else []),
                 timeout=timeout_s + 30,
@@ -153,7 +157,14 @@ def _blind(summary: dict) -> bool:
     if not at:
         return True  # the companion never saw the touchdown coming
     vehicle, ship = at.get("vehicle_age_s"), at.get("ship_age_s")
-    return at.get("verdict") != "ok" or vehicle is None or ship is None or vehicle > 0.5 or ship > 1.5
+    lim = Limits()
+    return (
+        at.get("verdict") != "ok"
+        or vehicle is None
+        or ship is None
+        or vehicle > lim.vehicle_stale_s
+        or ship > lim.ship_stale_s
+    )
 
 
 def table(rows: list[dict], cells: list[Cell], laws: list[str]) -> list[str]:
@@ -175,16 +186,6 @@ def table(rows: list[dict], cells: list[Cell], laws: list[str]) -> list[str]:
                 f"| {sum(r['blind'] for r in rs)} | {sum(r['nonfinite_setpoints'] for r in rs)} |"
             )
     return lines
-
-
-def write_doc(doc: Path, lines: list[str], command: str) -> None:
-    block = "\n".join([BEGIN, f"Reproduce: `{command}`", "", *lines, END])
-    text = doc.read_text() if doc.exists() else f"# Reliability\n\n{BEGIN}\n{END}\n"
-    if BEGIN not in text or END not in text:
-        text += f"\n{BEGIN}\n{END}\n"
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    write_text_atomic(doc, head + block + tail)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -252,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     write_text_atomic(args.out / "table.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     if args.doc:
-        write_doc(args.doc, lines, command.strip())
+        write_between(args.doc, BEGIN, END, [f"Reproduce: `{command.strip()}`", "", *lines])
     unsafe, blind = sum(r["unsafe"] for r in rows), sum(r["blind"] for r in rows)
     nonfinite = sum(r["nonfinite_setpoints"] for r in rows)
     print(f"unsafe touchdowns: {unsafe}, blind (stale data): {blind}; non-finite setpoints received: {nonfinite}")

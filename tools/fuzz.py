@@ -42,7 +42,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from tools.demo import REPO, free_port  # noqa: E402
-from vsqp_common.files import write_json_atomic  # noqa: E402
+from vsqp_common.files import write_between, write_json_atomic  # noqa: E402
 
 mavutil.set_dialect("ardupilotmega")
 mavlink = mavutil.mavlink
@@ -281,6 +281,34 @@ def run(packets: int, rate_hz: float, speedup: float, seed: int, timeout_s: floa
     }
 
 
+def doc_block(r: dict, command: str) -> list[str]:
+    """The fuzz counts as a markdown block for docs/reliability.md."""
+    c, t = r["companion"], r["sitl"]
+    kinds = sorted(set(c["sent"]) | set(t["sent"]))
+    lines = [
+        f"Reproduce: `{command}` (one landing, SITL at speed-up {r['speedup']:g}, seed {r['seed']}).",
+        "",
+        "| class | datagrams to the companion | datagrams to the SITL |",
+        "|---|---:|---:|",
+        *(f"| {k} | {c['sent'].get(k, 0)} | {t['sent'].get(k, 0)} |" for k in kinds),
+        f"| **all** | **{sum(c['sent'].values())}** | **{sum(t['sent'].values())}** |",
+        "",
+        f"- Crashes: **{r['crashes']}** (no traceback, both processes up throughout, exit statuses "
+        f"{c['rc']} and {t['rc']}).",
+        f"- The companion flew the landing to its end: `{c['outcome']}` ({c['reason']}), v_rel_z "
+        f"{c['v_rel_z'] if c['v_rel_z'] is None else round(c['v_rel_z'], 2)} m/s; it counted "
+        f"{c['messages']['foreign']} messages from foreign systems (ignored) and {c['messages']['rejected']} "
+        "rejected values (non-finite, implausible, off the vehicle clock, beacon jumps), each logged.",
+        f"- The SITL counted {t['counters']['bad_packets']} bad packets, {t['counters']['foreign_packets']} for "
+        f"other systems, {t['counters']['rejected_setpoints']} rejected setpoints "
+        f"({t['counters']['nonfinite_setpoints']} of them non-finite, all from the fuzzer), and acknowledged a "
+        f"command after the flood: {t['acked_after_flood']}.",
+        "- Datagrams the MAVLink parser drops (bad CRC, truncated, random) never reach either program's logic; "
+        "pymavlink counts them.",
+    ]
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--packets", type=int, default=20000, help="datagrams in all, half to each process")
@@ -288,10 +316,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--speedup", type=float, default=1.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path)
+    p.add_argument("--doc", type=Path, help="write the counts into this markdown file between the fuzz markers")
     args = p.parse_args(argv)
     result = run(args.packets, args.rate, args.speedup, args.seed)
     if args.json:
         write_json_atomic(args.json, result)
+    if args.doc:
+        command = "python -m tools.fuzz " + " ".join(argv if argv is not None else sys.argv[1:])
+        write_between(args.doc, "<!-- fuzz:begin -->", "<!-- fuzz:end -->", doc_block(result, command.strip()))
     print(json.dumps(result, indent=2))
     return 0 if result["crashes"] == 0 else 1
 

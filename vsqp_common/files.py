@@ -23,3 +23,14 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
 
 def write_json_atomic(path: str | Path, data: Any, indent: int | None = 2) -> Path:
     return write_text_atomic(path, json.dumps(data, indent=indent, default=str) + "\n")
+
+
+def write_between(path: str | Path, begin: str, end: str, lines: list[str]) -> Path:
+    """Replace what lies between two marker lines of a text file (appended if missing)."""
+    path = Path(path)
+    text = path.read_text() if path.exists() else ""
+    if begin not in text or end not in text:
+        text = text.rstrip("\n") + f"\n\n{begin}\n{end}\n"
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    return write_text_atomic(path, head + "\n".join([begin, *lines, end]) + tail)
