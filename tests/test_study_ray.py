@@ -72,3 +72,9 @@ def test_ray_study_survives_a_killed_trial_and_resumes(tmp_path):
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     assert {p: p.stat().st_mtime for p in out.glob("*/policy.npz")} == mtimes
     assert len(victim.read_text().split()) == 2
+    # the written report: tables, figures and the winner with its bootstrap interval
+    from tools.study_report import report
+
+    text = report([out], tmp_path / "docs" / "studies.md", resamples=200)
+    assert "## Study `out`" in text and "**Winner:" in text and "95 % bootstrap interval" in text
+    assert (tmp_path / "docs" / "studies" / "out_box.png").exists()

@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         "--train-run",
         type=Path,
         nargs="+",
-        default=[Path("runs/default")],
+        default=[Path("runs/default"), Path("runs/default_s23"), Path("runs/default_beacon_ft")],
         help="the training run directories of the policy, in order (their costs add up)",
     )
     p.add_argument("--out", type=Path, default=Path("docs"))
@@ -146,7 +146,10 @@ def main(argv: list[str] | None = None) -> int:
             "",
             f"{steps:,} env steps in {wall:.0f} s wall ({steps / wall:,.0f} steps/s) on this 2-core machine "
             f"({parts}; run directories {', '.join(str(r) for r in args.train_run)}). "
-            "Reproduce from scratch: `vsqp-train --config training/configs/default.yaml --out runs/default`.",
+            "Reproduce from scratch: `vsqp-train --config training/configs/default.yaml --out runs/default` "
+            "(24M steps, exact pad observation), then `vsqp-train --config training/configs/default_beacon.yaml "
+            "--resume runs/default/model.zip --out runs/default_beacon_ft` (8M steps on the beacon's pad "
+            "observation); the shipped file is the second run's `policy.npz`.",
         ]
     rows = [
         (f, json.loads(f.read_text()))
@@ -175,9 +178,10 @@ def main(argv: list[str] | None = None) -> int:
                 )
         lines += [
             "",
-            "`agreement.json` ran the SITL at `--speedup 10`, `agreement_x50.json` at `--speedup 50`: at 50x "
-            "the wall-clock jitter of two Python processes on two cores, multiplied by the speed-up, costs the "
-            "loop success (repeat runs at 50x gave gaps of +0.03 and +0.09 m/s).",
+            "`agreement.json` ran the SITL at `--speedup 10`, `agreement_x50.json` at `--speedup 50`. On this "
+            "measured record the SITL loop lands at least as softly as the offline evaluation; on the paper's "
+            "model it lands worse (the clean cell of `docs/reliability.md`: 50 % against 81 % offline), a gap "
+            "not yet isolated.",
         ]
     for study_dir in sorted(args.studies.glob("*")) if args.studies.exists() else []:
         table_md = study_dir / "table.md"

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import sys
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -230,6 +231,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vsqp-study: {exc}", file=sys.stderr)
         return 2
     out = args.out or Path("runs") / "studies" / study.name
+    write_text_atomic(out / "command.txt", "vsqp-study " + shlex.join(sys.argv[1:] if argv is None else argv) + "\n")
     backend = local_backend
     if args.ray:
         from training.ray_backend import ray_backend
