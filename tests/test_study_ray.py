@@ -78,3 +78,26 @@ def test_ray_study_survives_a_killed_trial_and_resumes(tmp_path):
     text = report([out], tmp_path / "docs" / "studies.md", resamples=200)
     assert "## Study `out`" in text and "**Winner:" in text and "95 % bootstrap interval" in text
     assert (tmp_path / "docs" / "studies" / "out_box.png").exists()
+
+
+def test_ray_study_on_an_existing_cluster_address(tmp_path):
+    """``--ray ADDRESS``: a head started with ``ray start`` (a one-node cluster)."""
+    from tests.sitl_harness import free_udp_port
+
+    port = free_udp_port()  # a free port number (Ray's GCS listens on TCP there)
+    ray_cli = os.path.join(os.path.dirname(sys.executable), "ray")
+    head = [ray_cli, "start", "--head", "--port", str(port), "--num-cpus", "2", "--include-dashboard", "false"]
+    env = {**os.environ, "RAY_ADDRESS": ""}
+    subprocess.run([*head, "--disable-usage-stats"], check=True, capture_output=True, timeout=120, env=env)
+    try:
+        spec, out = tiny_study(tmp_path), tmp_path / "out"
+        cmd = [sys.executable, "-m", "training.study", "--study", str(spec), "--out", str(out)]
+        done = subprocess.run(
+            [*cmd, "--ray", f"127.0.0.1:{port}", "--seeds", "0"], cwd=REPO, env=env, capture_output=True, text=True,
+            timeout=300,
+        )  # fmt: skip
+        assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+        trials = json.loads((out / "trials.json").read_text())
+        assert sorted(os.path.basename(r["dir"]) for r in trials) == ["a_s0", "b_s0"]
+    finally:
+        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120)
