@@ -26,11 +26,11 @@ import yaml
 
 from companion.app import STREAMS_HZ, Companion, CompanionConfig
 from companion.guidance import make_guidance
-from companion.link import LinkError, MavlinkLink, signing_key
+from companion.link import LinkError, MavlinkLink
 from companion.policy import SHIPPED_POLICY, PolicyFileError, load_policy
 from vsqp_common.config import strict_from_dict
 from vsqp_common.files import write_json_atomic
-from vsqp_common.signing import counters
+from vsqp_common.signing import counters, read_key_file
 
 
 def plot_landing(trajectory: list[tuple[float, float, float]], summary: dict, path: Path) -> None:
@@ -175,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     try:
         cfg = load_config(args.config, vars(args))
-        key = signing_key(args.signing_key) if args.signing_key else None
+        key = read_key_file(args.signing_key) if args.signing_key else None  # KeyFileError is a ValueError
         summary = run(
             cfg, args.connect, args.policy, key, args.log, args.summary_json, args.timeout, args.quiet, args.plot
         )

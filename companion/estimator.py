@@ -25,6 +25,30 @@ import pymap3d
 GRAVITY_M_S2 = 9.80665
 
 
+class JumpConfirm:
+    """Samples that jumped away from a clock mapping, kept until ``needed`` consistent
+    ones (each offset within ``tol_s`` of the one before) show the other clock really
+    restarted; one that does not fit starts the count again."""
+
+    def __init__(self, needed: int, tol_s: float = 1.0):
+        self.needed, self.tol_s = needed, tol_s
+        self._items: list[tuple[float, object]] = []
+
+    def offer(self, offset_s: float, sample: object) -> list | None:
+        """The confirmed samples, oldest first, once ``needed`` agree; else None."""
+        if not (self._items and abs(offset_s - self._items[-1][0]) < self.tol_s):
+            self._items = []
+        self._items.append((offset_s, sample))
+        if len(self._items) < self.needed:
+            return None
+        confirmed = [x for _, x in self._items]
+        self._items = []
+        return confirmed
+
+    def clear(self) -> None:
+        self._items = []
+
+
 class VehicleClock:
     """Vehicle time from ``time_boot_ms`` and the local monotonic clock.
 
@@ -47,7 +71,7 @@ class VehicleClock:
         self._last = -math.inf
         self._rate = speedup
         self._offset: float | None = None
-        self._pending: list[tuple[float, float]] = []  # stamps that jumped, kept in case of a reboot
+        self._jumps = JumpConfirm(self.REBOOT_SAMPLES)  # stamps that jumped, kept in case of a reboot
 
     @property
     def synced(self) -> bool:
@@ -66,16 +90,12 @@ class VehicleClock:
         if not finite(boot_s, mono_s):
             return False
         if self._samples and abs(boot_s - self.now(mono_s, keep=False)) > self.JUMP_S:
-            pending = self._pending
-            if pending and abs((boot_s - pending[-1][1]) - (mono_s - pending[-1][0]) * self._rate) < 1.0:
-                pending.append((mono_s, boot_s))
-            else:
-                self._pending = pending = [(mono_s, boot_s)]
-            if len(pending) < self.REBOOT_SAMPLES:
+            rebooted = self._jumps.offer(boot_s - mono_s * self._rate, (mono_s, boot_s))
+            if rebooted is None:
                 return False
-            self._samples, self._history = list(pending[:-1]), list(pending[:1])  # rebooted: start over
+            self._samples, self._history = rebooted[:-1], rebooted[:1]  # rebooted: start over
             self._last = -math.inf
-        self._pending = []
+        self._jumps.clear()
         self._samples.append((mono_s, boot_s))
         if len(self._samples) > self.WINDOW:
             self._samples.pop(0)
@@ -114,7 +134,7 @@ class ClockOffset:
     def __init__(self, window: int = 100):
         self.window = window
         self._diffs: list[float] = []
-        self._pending: list[float] = []
+        self._jumps = JumpConfirm(self.RESTART_SAMPLES)
 
     def to_local(self, stamp_s: float, arrival_s: float) -> float | None:
         """The stamp on the local clock, or None for a stamp that jumps off the mapping."""
@@ -122,14 +142,11 @@ class ClockOffset:
             return None
         diff = arrival_s - stamp_s
         if self._diffs and abs(diff - min(self._diffs)) > self.JUMP_S:
-            if self._pending and abs(diff - self._pending[-1]) < 1.0:
-                self._pending.append(diff)
-            else:
-                self._pending = [diff]
-            if len(self._pending) < self.RESTART_SAMPLES:
+            restarted = self._jumps.offer(diff, diff)
+            if restarted is None:
                 return None
-            self._diffs = self._pending[:-1]  # the other system restarted its clock
-        self._pending = []
+            self._diffs = restarted[:-1]  # the other system restarted its clock
+        self._jumps.clear()
         self._diffs.append(diff)
         if len(self._diffs) > self.window:
             self._diffs.pop(0)

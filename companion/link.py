@@ -12,14 +12,13 @@ import os
 import select
 import struct
 import time
-from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
 import numpy as np  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
-from vsqp_common.signing import KeyFileError, harden, read_key_file  # noqa: E402
+from vsqp_common.signing import harden  # noqa: E402
 
 mavutil.set_dialect("ardupilotmega")
 mavlink = mavutil.mavlink
@@ -39,14 +38,6 @@ ACCEL_ONLY_MASK = (
 
 class LinkError(OSError):
     """The connection could not be opened."""
-
-
-def signing_key(path: str | Path) -> bytes:
-    """SHA-256 of the first line of the file (MAVProxy's passphrase derivation)."""
-    try:
-        return read_key_file(path)
-    except KeyFileError as exc:
-        raise ValueError(str(exc)) from None
 
 
 class MavlinkLink:

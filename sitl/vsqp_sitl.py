@@ -48,7 +48,7 @@ from sitl.autopilot import FORCE_DISARM_MAGIC, MODES, Autopilot, Params  # noqa:
 from sitl.ship import RecordedShip, TabulatedShip, load_record_csv, make_ship  # noqa: E402
 from vsqp_common.config import strict_from_dict  # noqa: E402
 from vsqp_common.files import write_json_atomic  # noqa: E402
-from vsqp_common.signing import KeyFileError, counters, harden, read_key_file  # noqa: E402
+from vsqp_common.signing import counters, harden, read_key_file  # noqa: E402
 
 VEHICLE_SYSID = 1
 VEHICLE_COMPID = 1
@@ -173,14 +173,6 @@ def make_sitl_ship(spec: str, horizon_s: float, seed: int):
         raise SitlConfigError(f"--ship: {exc}") from None
     ship.reset(np.array([0]), np.random.default_rng(seed).random((1, ship.n_uniforms)))
     return ship
-
-
-def read_signing_key(path: str | Path) -> bytes:
-    """The 32-byte MAVLink 2 key: SHA-256 of the file's first line (MAVProxy's passphrase)."""
-    try:
-        return read_key_file(path)
-    except KeyFileError as exc:
-        raise SitlConfigError(str(exc)) from None
 
 
 class TangentPlane:
@@ -314,7 +306,7 @@ class Sitl:
             "commands": 0,
         }
         self.tlog = open(cfg.tlog, "ab") if cfg.tlog else None  # noqa: SIM115 (closed in close())
-        key = read_signing_key(cfg.signing_key) if cfg.signing_key else None
+        key = read_key_file(cfg.signing_key) if cfg.signing_key else None  # KeyFileError: main reports it
         self.links: list[Link] = []
         try:
             for i, dev in enumerate((*cfg.out, *cfg.master)):

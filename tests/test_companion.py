@@ -229,7 +229,7 @@ def test_stale_beacon_holds_then_aborts_and_hands_back():
     world.run(3.0)
     assert comp.supervisor.phase == Phase.LANDING
     world.ship_alive = False
-    world.run(1.7)  # past the 1.5 s limit: hold
+    world.run(1.7)  # past the 0.6 s limit: hold
     assert any("Hold" in t for t in out.texts) and comp.outcome is None
     world.run(2.5)  # still stale: abort
     assert comp.outcome == "aborted"

@@ -86,13 +86,9 @@ def test_forged_future_timestamp_does_not_lock_out_the_genuine_stream():
 def test_replay_from_an_old_session_is_refused():
     old = encoder(KEY)
     old.signing.timestamp = 1_000_000_000 - 10 * 60 * 100_000  # ten minutes before our clock
-    assert not accepted(receiver(), heartbeat(old))
-    assert counters_replays(receiver(), heartbeat(old)) == 1
-
-
-def counters_replays(rx, buf) -> int:
-    rx.parse_buffer(buf)
-    return counters(rx)["replays"]
+    rx = receiver()
+    assert not accepted(rx, heartbeat(old))
+    assert counters(rx)["replays"] == 1
 
 
 @pytest.fixture

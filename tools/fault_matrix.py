@@ -36,6 +36,7 @@ from tools.demo import REPO, free_port
 from vsqp_common.files import write_between, write_text_atomic
 
 UNSAFE_M_S = 0.5
+LIMITS = Limits()  # the companion's stale limits: older data at touchdown is "blind"
 BEGIN, END = "<!-- fault-matrix:begin -->", "<!-- fault-matrix:end -->"
 
 
@@ -157,7 +158,7 @@ def _blind(summary: dict) -> bool:
     if not at:
         return True  # the companion never saw the touchdown coming
     vehicle, ship = at.get("vehicle_age_s"), at.get("ship_age_s")
-    lim = Limits()
+    lim = LIMITS
     return (
         at.get("verdict") != "ok"
         or vehicle is None
