@@ -29,6 +29,7 @@ from companion.supervisor import Limits, Phase, Supervisor, Verdict
 mavlink = mavutil.mavlink
 GUIDED = 4
 COPTER_MODES = {name: number for number, name in mavutil.mode_mapping_acm.items()}
+GUID_TIMEOUT = "GUID_TIMEOUT"  # ArduPilot Copter: seconds a guided velocity/acceleration target lasts
 # Streams the companion needs and the rates it asks for (Hz).
 STREAMS_HZ = {
     "LOCAL_POSITION_NED": 20.0,
@@ -42,6 +43,8 @@ STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in STREA
 
 class Outbox(Protocol):
     def setpoint(self, accel_ned_m_s2: np.ndarray, time_boot_ms: int) -> None: ...
+    def velocity(self, vel_ned_m_s: np.ndarray, time_boot_ms: int) -> None: ...
+    def param_set(self, name: str, value: float) -> None: ...
     def command(self, command: int, *params: float) -> None: ...
     def set_mode(self, custom_mode: int) -> None: ...
     def status(self, severity: int, text: str) -> None: ...
@@ -58,6 +61,11 @@ class CompanionConfig:
     approach_settle_s: float = 2.0
     handback_mode: str = "LOITER"
     gate_timeout_s: float = 30.0
+    guid_timeout_s: float | None = 0.3
+    """Set the autopilot's GUID_TIMEOUT to this at start-up (None: leave it). An
+    acceleration target persists until it times out (3 s by default), so a lost uplink
+    would keep the last command going; at 0.3 s (three setpoints at 10 Hz) the autopilot
+    brakes and holds instead. ArduPilot Copter's parameter; a PX4 user sets COM_OF_LOSS_T."""
     limits: Limits = field(default_factory=Limits)
 
 
@@ -91,8 +99,11 @@ class Companion:
         self.armed = False
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
         self.seen: dict[str, float] = {}  # message kind -> vehicle time last seen
-        self.counts: dict[str, int] = {"foreign": 0, "rejected": 0, "setpoints": 0}
+        self.counts: dict[str, int] = {"foreign": 0, "rejected": 0, "setpoints": 0, "velocity_setpoints": 0}
         self.speedup_known = False
+        self.guid_timeout_confirmed: float | None = None  # the autopilot's echo of our GUID_TIMEOUT
+        self._guid_timeout_sent_mono = -math.inf
+        self._guid_timeout_tries = 0
         self.touchdown: Touchdown | None = None
         self.outcome: str | None = None
         self.reason = ""
@@ -171,6 +182,11 @@ class Companion:
             if math.isfinite(msg.param_value) and 0.1 <= msg.param_value <= 1000:
                 self.clock.speedup = float(msg.param_value)
                 self.speedup_known = True
+        elif mtype == "PARAM_VALUE" and msg.param_id == GUID_TIMEOUT and self.cfg.guid_timeout_s is not None:
+            if math.isfinite(msg.param_value) and abs(msg.param_value - self.cfg.guid_timeout_s) < 1e-3:
+                if self.guid_timeout_confirmed is None:
+                    self.log(f"companion: autopilot {GUID_TIMEOUT} = {msg.param_value:.2f} s")
+                self.guid_timeout_confirmed = float(msg.param_value)
         elif mtype == "STATUSTEXT":
             self.log(f"vehicle: {msg.text}")
 
@@ -280,6 +296,7 @@ class Companion:
         phase = self.supervisor.phase
         if phase in (Phase.DONE, Phase.ABORTED):
             return
+        self._configure_autopilot(mono_s)
         if phase == Phase.GATES:
             if self.gates_since_mono is None:
                 self.gates_since_mono = mono_s
@@ -325,7 +342,7 @@ class Companion:
             return
         if check.verdict == Verdict.HOLD:
             self._say(mavlink.MAV_SEVERITY_WARNING, f"Hold: {check.reason}")
-            self._send(self.hold_accel(k), now)
+            self._send_velocity(self.hold_velocity(k), now)
             return
         assert k is not None
         if phase == Phase.TAKEOFF:
@@ -350,23 +367,47 @@ class Companion:
                 f"d_xy {math.hypot(rel[0], rel[1]):5.2f} m"
             )
 
-    HOLD_DAMPING_1_S = 1.5
     HOLD_CLEARANCE_M = 2.0  # nearer than this to the last pad fix, the hold climbs
-    HOLD_CLIMB_M_S = 0.5
+    HOLD_CLIMB_M_S = 1.0  # climb rate of the hold near the deck, plus the deck's rise
+    HOLD_MAX_CLIMB_M_S = 2.5
+    HOLD_MAX_SPEED_M_S = 5.0  # the horizontal velocity a hold follows (the pad's, capped)
 
-    def hold_accel(self, k: Kinematics | None) -> np.ndarray:
-        """The hold command on stale data: brake the vehicle's own velocity (which it knows
-        while its state is fresh) and push nowhere; the stale side is not trusted. Within
-        HOLD_CLEARANCE_M of the pad's last fix it climbs at HOLD_CLIMB_M_S instead, so a
-        heaving deck cannot rise into a vehicle that stopped above it. With the vehicle's
-        state stale too, a zero acceleration cancels the persistent target."""
-        if k is None or not self.vehicle.age_s(self.clock.now(self._mono)) <= self.cfg.limits.vehicle_stale_s:
-            return np.zeros(3)
-        v_want = np.zeros(3)
+    def hold_velocity(self, k: Kinematics | None) -> np.ndarray:
+        """The hold on stale data, as a velocity target (NED) for the autopilot's own loop:
+        it flies it on its own fresh state, whatever the companion still sees. Horizontally
+        it follows the pad's last known velocity (zero with no fix); vertically it stops,
+        and within HOLD_CLEARANCE_M of the pad's last fix it climbs at HOLD_CLIMB_M_S plus
+        the deck's rise at that fix, so a heaving deck cannot rise into it."""
+        target = np.zeros(3)
         last_pad = self.ship.last
-        if last_pad is not None and last_pad.pos_ned_m[2] - k.vehicle_pos_ned_m[0, 2] < self.HOLD_CLEARANCE_M:
-            v_want[2] = -self.HOLD_CLIMB_M_S
-        return self.HOLD_DAMPING_1_S * (v_want - k.vehicle_vel_ned_m_s[0])
+        if last_pad is None:
+            return target
+        target[:2] = np.clip(last_pad.vel_ned_m_s[:2], -self.HOLD_MAX_SPEED_M_S, self.HOLD_MAX_SPEED_M_S)
+        vehicle_d = k.vehicle_pos_ned_m[0, 2] if k is not None else self.vehicle.pos[2]
+        if not math.isfinite(vehicle_d) or last_pad.pos_ned_m[2] - vehicle_d < self.HOLD_CLEARANCE_M:
+            rise = max(0.0, -float(last_pad.vel_ned_m_s[2]))
+            target[2] = -min(self.HOLD_CLIMB_M_S + rise, self.HOLD_MAX_CLIMB_M_S)
+        return target
+
+    GUID_TIMEOUT_RETRY_S = 1.0  # wall seconds between PARAM_SETs until the autopilot echoes it
+    GUID_TIMEOUT_TRIES = 5  # then give up: an autopilot without it (PX4: COM_OF_LOSS_T) never echoes
+
+    def _configure_autopilot(self, mono_s: float) -> None:
+        """Set GUID_TIMEOUT until the autopilot's PARAM_VALUE confirms it. Not a gate: an
+        autopilot without the parameter (PX4) is still flown, with a warning."""
+        want = self.cfg.guid_timeout_s
+        if want is None or self.guid_timeout_confirmed is not None or "heartbeat" not in self.seen:
+            return
+        if mono_s - self._guid_timeout_sent_mono < self.GUID_TIMEOUT_RETRY_S:
+            return
+        if self._guid_timeout_tries >= self.GUID_TIMEOUT_TRIES:
+            if self._guid_timeout_tries == self.GUID_TIMEOUT_TRIES:
+                self._guid_timeout_tries += 1  # warn once
+                self._say(mavlink.MAV_SEVERITY_WARNING, f"Companion: {GUID_TIMEOUT} not confirmed")
+            return
+        self._guid_timeout_sent_mono = mono_s
+        self._guid_timeout_tries += 1
+        self.out.param_set(GUID_TIMEOUT, want)
 
     def _gates_passed(self, now: float) -> None:
         self._say(mavlink.MAV_SEVERITY_INFO, "Companion: gates passed")
@@ -457,6 +498,16 @@ class Companion:
         self.counts["setpoints"] += 1
         self.commanding = True
 
+    def _send_velocity(self, vel: np.ndarray, now: float) -> None:
+        if not self.guided_armed():
+            return
+        vel = np.asarray(vel, float)
+        if not np.all(np.isfinite(vel)):
+            return  # never send a non-finite setpoint
+        self.out.velocity(vel, int(now * 1000) if math.isfinite(now) else 0)
+        self.counts["velocity_setpoints"] += 1
+        self.commanding = True
+
     def _say(self, severity: int, text: str) -> None:
         self.out.status(severity, text[:50])
         self.log(text)
@@ -479,5 +530,6 @@ class Companion:
         out["guidance"] = self.cfg.guidance
         out["policy"] = policy
         out["safety_events"] = dict(self.supervisor.events)
+        out["guid_timeout_s"] = self.guid_timeout_confirmed  # None: not set, or not confirmed
         out["messages"] = dict(self.counts, rejected_vehicle=self.vehicle.rejected, rejected_ship=self.ship.rejected)
         return out

@@ -10,8 +10,10 @@ the vehicle time (seconds) at which each sample is valid. Nothing here reads a c
   gravity), extrapolated to the query time.
 - :class:`ShipEstimator`: pad position from the beacon's GLOBAL_POSITION_INT converted
   to local NED on the vehicle's EKF origin (pymap3d), velocity from the message,
-  acceleration from successive velocities (low-passed), predicted between beacon
-  messages; implausible jumps are rejected and counted.
+  acceleration from successive velocities (:class:`PadAccelFilter`), predicted between
+  beacon messages; implausible jumps are rejected and counted.
+- :class:`PadAccelFilter`: the pad acceleration estimated from beacon velocities, batched
+  so the training environment runs the very same filter on every episode.
 """
 
 from __future__ import annotations
@@ -243,6 +245,86 @@ class VehicleEstimator:
         return Kinematic(self.pos_t_s, self.pos, self.vel, self.acc).predict(now_s)
 
 
+class PadAccelFilter:
+    """Pad acceleration from beacon velocities: per axis, a Kalman filter on (velocity,
+    acceleration) with white jerk, whose measurement noise is estimated on line.
+
+    The beacon's velocity is the deck's smooth motion plus noise: whole-cm/s rounding on
+    real records and spectral seas (std 3 mm/s), and on the paper's model the random walk
+    (0.01 m steps every 0.1 s: about 0.1 m/s of white velocity noise). Differencing such
+    velocities gives mostly noise (1.4 m/s^2 std on the paper's model); a fixed low-pass
+    that suits one noise level lags badly at the other. The measurement variance is
+    therefore estimated from the velocities' second differences (which white noise
+    dominates; the deck's jerk adds little at 10 Hz), smoothed, and floored at the
+    rounding's. ``runs/exp``-style study, 200 episodes of 40 s at 10 Hz, RMS error of the
+    vertical acceleration against the model's exact value: paper 0.36 m/s^2 (the
+    previous differences low-passed by 0.5: 0.60; signal RMS 0.66), sea state 3 0.06
+    (0.13), sea state 5 0.09 (0.21) (``tools/bench/pad_accel.py``).
+
+    Batched: every array is ``shape`` (rows, axes); :meth:`reset` starts rows from one
+    velocity, :meth:`update` feeds all rows a new velocity ``dt_s`` after the last (a
+    scalar, or one per row). A gap over ``MAX_GAP_S`` restarts the row.
+    """
+
+    JERK_PSD = 1.0  # (m/s^3)^2/s: how fast the deck's acceleration may change
+    R_INIT = 0.1**2  # measurement variance before two differences exist (the paper's walk)
+    R_FLOOR = 0.01**2 / 12.0  # whole-cm/s rounding
+    R_SMOOTHING = 0.9  # low-pass on the second-difference variance
+    A_INIT_VAR = 1.0  # (m/s^2)^2: the acceleration is unknown at a reset
+    MAX_GAP_S = 1.0
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        z = lambda: np.zeros(shape)  # noqa: E731
+        self.vel, self.acc = z(), z()  # the estimate
+        self.p00, self.p01, self.p11 = z(), z(), z()  # its covariance
+        self.r = np.full(shape, self.R_INIT)
+        self.meas1, self.meas2 = z(), z()  # the last two measurements
+        self.dt1 = np.ones(shape[0])  # the interval before the last measurement
+        self.samples = np.zeros(shape[0], dtype=np.int64)  # measurements since the reset
+
+    def reset(self, rows: np.ndarray | slice, vel: np.ndarray) -> None:
+        self.vel[rows], self.acc[rows] = vel, 0.0
+        self.p00[rows], self.p01[rows], self.p11[rows] = self.R_INIT, 0.0, self.A_INIT_VAR
+        self.r[rows] = self.R_INIT
+        self.meas1[rows] = vel
+        self.samples[rows] = 1
+
+    def update(self, vel: np.ndarray, dt_s: float | np.ndarray) -> np.ndarray:
+        """Feed every row its next velocity; the acceleration estimates (a view)."""
+        dt = np.broadcast_to(np.asarray(dt_s, float), self.samples.shape)
+        gap = ~(dt < self.MAX_GAP_S)
+        dt_c = dt[:, None]
+        q = self.JERK_PSD
+        # Measurement noise from the second difference (white noise of variance r gives
+        # var(v2 - (1 + rho) v1 + rho v0) = r (1 + (1 + rho)^2 + rho^2), rho = dt / dt1).
+        rho = (dt / self.dt1)[:, None]
+        d2 = (vel - (1.0 + rho) * self.meas1 + rho * self.meas2) ** 2 / (1.0 + (1.0 + rho) ** 2 + rho**2)
+        first = (self.samples == 2)[:, None]
+        later = (self.samples > 2)[:, None]
+        self.r = np.where(first, d2, np.where(later, self.R_SMOOTHING * self.r + (1 - self.R_SMOOTHING) * d2, self.r))
+        r = np.maximum(self.r, self.R_FLOOR)
+        # Predict (constant acceleration, white jerk) ...
+        self.vel += self.acc * dt_c
+        self.p00 += 2.0 * dt_c * self.p01 + dt_c**2 * self.p11 + q * dt_c**3 / 3.0
+        self.p01 += dt_c * self.p11 + q * dt_c**2 / 2.0
+        self.p11 += q * dt_c
+        # ... and correct with the measured velocity.
+        s = self.p00 + r
+        k0, k1 = self.p00 / s, self.p01 / s
+        innov = vel - self.vel
+        self.vel += k0 * innov
+        self.acc += k1 * innov
+        self.p11 -= k1 * self.p01
+        self.p00 -= k0 * self.p00
+        self.p01 -= k0 * self.p01
+        self.meas2, self.meas1 = self.meas1, np.array(vel, float)
+        self.dt1 = np.where(gap, 1.0, dt)
+        self.samples += 1
+        if gap.any():
+            self.reset(gap, vel[gap])
+        return self.acc
+
+
 class ShipEstimator:
     """The pad from the beacon's GLOBAL_POSITION_INT, in local NED on ``origin``."""
 
@@ -250,13 +332,12 @@ class ShipEstimator:
     JUMP_MARGIN_M = 2.0
     MAX_RANGE_M = 20_000.0  # a pad farther than this from the EKF origin is garbage
     REACQUIRE_FIXES = 5  # consistent fixes off the track that replace it (the track was wrong)
-    ACC_SMOOTHING = 0.5  # low-pass factor on the velocity-difference acceleration
 
     def __init__(self) -> None:
         self.origin: tuple[float, float, float] | None = None
         self.last: Kinematic | None = None
         self.rejected = 0
-        self.acc_samples = 0
+        self.acc_filter = PadAccelFilter((1, 3))
         self._off_track: list[Kinematic] = []
 
     def set_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> bool:
@@ -288,14 +369,13 @@ class ShipEstimator:
                 if not self._consistent_off_track(Kinematic(t_s, pos, vel, acc)):
                     return False
                 self._off_track = []  # the old track was the odd one out (a bad first fix)
-                self.last, self.acc_samples = None, 0
+                self.last = None
                 dt = math.inf
             self._off_track = []
-        if self.last is not None:
-            raw = (vel - self.last.vel_ned_m_s) / dt if dt < 1.0 else np.zeros(3)
-            k = self.ACC_SMOOTHING if self.acc_samples else 0.0  # the first difference is taken as is
-            acc = k * self.last.acc_ned_m_s2 + (1 - k) * raw
-            self.acc_samples = self.acc_samples + 1 if dt < 1.0 else 0
+        if self.last is None:
+            self.acc_filter.reset(slice(None), vel[None, :])
+        else:
+            acc = self.acc_filter.update(vel[None, :], dt)[0].copy()
         self.last = Kinematic(t_s, pos, vel, acc)
         return True
 

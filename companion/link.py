@@ -35,6 +35,17 @@ ACCEL_ONLY_MASK = (
     | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
 )
 
+VELOCITY_ONLY_MASK = (
+    mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+)
+
 
 class LinkError(OSError):
     """The connection could not be opened."""
@@ -110,22 +121,26 @@ class MavlinkLink:
     # --- Outbox ---------------------------------------------------------------------
 
     def setpoint(self, accel_ned_m_s2: np.ndarray, time_boot_ms: int) -> None:
-        a = [float(x) for x in accel_ned_m_s2]
+        """An acceleration-only target (the guidance law's output)."""
+        self._target(ACCEL_ONLY_MASK, (0.0, 0.0, 0.0), accel_ned_m_s2, time_boot_ms)
+
+    def velocity(self, vel_ned_m_s: np.ndarray, time_boot_ms: int) -> None:
+        """A velocity-only target (holds: the autopilot's velocity loop flies it)."""
+        self._target(VELOCITY_ONLY_MASK, vel_ned_m_s, (0.0, 0.0, 0.0), time_boot_ms)
+
+    def _target(self, mask: int, vel, acc, time_boot_ms: int) -> None:
+        v, a = [float(x) for x in vel], [float(x) for x in acc]
         self._send(
             mavlink.MAVLink_set_position_target_local_ned_message(
                 time_boot_ms & 0xFFFFFFFF,
                 *self.target,
                 mavlink.MAV_FRAME_LOCAL_NED,
-                ACCEL_ONLY_MASK,
+                mask,
                 0,
                 0,
                 0,
-                0,
-                0,
-                0,
-                a[0],
-                a[1],
-                a[2],
+                *v,
+                *a,
                 0,
                 0,
             )
@@ -135,6 +150,11 @@ class MavlinkLink:
     def command(self, command: int, *params: float) -> None:
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         self._send(mavlink.MAVLink_command_long_message(*self.target, command, 0, *p))
+
+    def param_set(self, name: str, value: float) -> None:
+        self._send(
+            mavlink.MAVLink_param_set_message(*self.target, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
+        )
 
     def set_mode(self, custom_mode: int) -> None:
         self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)

@@ -16,10 +16,13 @@ Watchdogs, checked every guidance tick (vehicle time):
 
 - vehicle state older than ``vehicle_stale_s`` (0.5 s) or beacon older than
   ``ship_stale_s`` (0.6 s; 1.5 s let a descent at 1 m/s go on blind into the deck in the
-  fault matrix): **hold**: brake the vehicle's own velocity to zero and push
-  nowhere (the issue's "zero relative acceleration" would keep a descent going towards a
-  deck no longer seen); with the vehicle's own state stale, command zero acceleration.
-  Still stale ``abort_after_s`` later: **abort** (climb, hand back).
+  fault matrix), and within ``near_deck_m`` (2 m) of the pad older than 0.3 s and 0.45 s:
+  **hold**. The hold is a *velocity* target (the autopilot's own loop flies it on its own
+  fresh state, so it works with the companion's view of the vehicle stale too): move
+  with the pad's last known horizontal velocity, and within 2 m of the pad's last fix
+  climb away (the issue's "zero relative acceleration" would keep a descent going
+  towards a deck no longer seen). Still stale ``abort_after_s`` later: **abort** (climb,
+  hand back).
 - non-finite observation or action: **abort** at once.
 - outside the geofence (``fence_radius_m`` from the pad, ``fence_height_m`` above it) or
   longer than ``time_limit_s`` in the landing phase: **abort**.
@@ -55,6 +58,11 @@ class Verdict(StrEnum):
 class Limits:
     vehicle_stale_s: float = 0.5
     ship_stale_s: float = 0.6  # six beacon fixes at 10 Hz: blind descent ends within 0.6 s
+    # Nearer the deck than near_deck_m (height over the pad), tighter limits: a descent
+    # there has no time to spare (0.5 s loss bursts hit the deck at up to 0.8 m/s).
+    near_deck_m: float = 2.0
+    vehicle_stale_near_deck_s: float = 0.3  # six LOCAL_POSITION_NED at 20 Hz
+    ship_stale_near_deck_s: float = 0.45
     abort_after_s: float = 2.0
     fence_radius_m: float = 8.0
     fence_height_m: float = 30.0
@@ -91,6 +99,14 @@ class Supervisor:
         if phase == Phase.LANDING:
             self.landing_since_s = now_s
 
+    def stale_limits(self, rel_pos_ned_m=None) -> tuple[float, float]:
+        """The vehicle's and the beacon's stale limits at this height over the pad
+        (``rel_pos_ned_m``: vehicle minus pad, NED; None: unknown, the far limits)."""
+        lim = self.limits
+        if rel_pos_ned_m is not None and -rel_pos_ned_m[2] < lim.near_deck_m:
+            return lim.vehicle_stale_near_deck_s, lim.ship_stale_near_deck_s
+        return lim.vehicle_stale_s, lim.ship_stale_s
+
     def check(
         self,
         now_s: float,
@@ -109,10 +125,11 @@ class Supervisor:
             self.events["abort"] += 1
             return Check(Verdict.ABORT, "non-finite observation or action")
         stale = []
-        if not vehicle_age_s <= lim.vehicle_stale_s:
-            stale.append(f"vehicle state {vehicle_age_s:.1f} s old")
-        if not ship_age_s <= lim.ship_stale_s:
-            stale.append(f"ship beacon {ship_age_s:.1f} s old")
+        vehicle_limit, ship_limit = self.stale_limits(rel_pos_ned_m)
+        if not vehicle_age_s <= vehicle_limit:
+            stale.append(f"vehicle state {vehicle_age_s:.2f} s old")
+        if not ship_age_s <= ship_limit:
+            stale.append(f"ship beacon {ship_age_s:.2f} s old")
         if stale:
             if self.stale_since_s is None:
                 self.stale_since_s = now_s

@@ -12,7 +12,7 @@ from companion.app import GUIDED, Companion, CompanionConfig
 from companion.estimator import GRAVITY_M_S2
 from companion.guidance import PidRel, PpoGuidance
 from companion.policy import Policy
-from companion.supervisor import Phase
+from companion.supervisor import Phase, Verdict
 from sitl.autopilot import body_from_ned
 from training.env import EnvConfig, LandingCore
 
@@ -41,9 +41,17 @@ class Outbox:
     commands: list = field(default_factory=list)
     modes: list = field(default_factory=list)
     texts: list = field(default_factory=list)
+    velocities: list = field(default_factory=list)
+    params: list = field(default_factory=list)
 
     def setpoint(self, accel, time_boot_ms):
         self.setpoints.append((time_boot_ms, np.array(accel)))
+
+    def velocity(self, vel, time_boot_ms):
+        self.velocities.append((time_boot_ms, np.array(vel)))
+
+    def param_set(self, name, value):
+        self.params.append((name, value))
 
     def command(self, command, *params):
         self.commands.append((command, params))
@@ -152,43 +160,26 @@ def random_policy(layout="deck12-v1", seed=0):
 
 @pytest.mark.parametrize("layout", ["paper9-v1", "deck12-v1"])
 def test_observation_equals_the_env_for_the_same_state(layout):
+    """Fed the env's vehicle state and beacon fixes step by step, the companion observes
+    what the env gives the policy (pad acceleration included: the same filter)."""
     core = LandingCore(1, EnvConfig(ship="paper-train", observation=layout), seeds=[4])
     core.reset_envs(np.array([0]))
-    for _ in range(37):
-        core.step(np.array([[0.1, -0.2, 0.3]]))
-    v, pad = core.vehicle, core.pad
     law = PpoGuidance(random_policy(layout))
     comp, _ = make(law)
     world = World(comp)
     world.start()
-    t = 12.0
-    world.t = t
-    for m in vehicle_msgs(t, v.pos_ned_m[0], v.vel_ned_m_s[0], v.accel_ned_m_s2[0]):
-        comp.on_message(m, t)
-    comp.on_message(ship_msg(t, pad.pos_ned_m[0], pad.vel_ned_m_s[0]), t)
-    comp.on_message(
-        ship_msg(
-            t + 0.1,
-            pad.pos_ned_m[0] + 0.1 * pad.vel_ned_m_s[0] + 0.005 * pad.acc_ned_m_s2[0],
-            pad.vel_ned_m_s[0] + 0.1 * pad.acc_ned_m_s2[0],
-        ),
-        t + 0.1,
-    )
-    obs_companion = law.observe(comp.kinematics(t + 0.1))
-    # the env's observation at the same instant (0.1 s later for the vehicle: extrapolated)
-    vp = v.pos_ned_m + 0.1 * v.vel_ned_m_s + 0.005 * v.accel_ned_m_s2
-    vv = v.vel_ned_m_s + 0.1 * v.accel_ned_m_s2
-    from companion.observation import build_observation
-
-    pad_p = pad.pos_ned_m + 0.1 * pad.vel_ned_m_s + 0.005 * pad.acc_ned_m_s2
-    obs_env = build_observation(
-        layout, vp, vv, v.accel_ned_m_s2, pad_p, pad.vel_ned_m_s + 0.1 * pad.acc_ned_m_s2, pad.acc_ned_m_s2
-    )
-    # MAVLink quantisation: 1e-7 deg (1 cm), 1 mm, 1 cm/s; the pad acceleration is estimated
-    tol = np.full(obs_env.shape[1], 0.03)
-    if layout == "deck12-v1":
-        tol[10] = 0.15
-    assert np.all(np.abs(obs_companion - obs_env) <= tol), (obs_companion, obs_env)
+    t0 = 12.0
+    for k in range(38):
+        if k:
+            core.step(np.array([[0.1, -0.2, 0.3]]))
+        t = world.t = t0 + 0.1 * k
+        v, pad = core.vehicle, core.pad
+        for m in vehicle_msgs(t, v.pos_ned_m[0], v.vel_ned_m_s[0], v.accel_ned_m_s2[0]):
+            comp.on_message(m, t)
+        comp.on_message(ship_msg(t, pad.pos_ned_m[0], pad.vel_ned_m_s[0]), t)
+    obs_companion = law.observe(comp.kinematics(t))
+    # MAVLink quantisation: 1e-7 deg (1 cm), 1 mm, 1 cm/s
+    assert np.all(np.abs(obs_companion - core.obs) <= 0.03), (obs_companion, core.obs)
 
 
 def test_gates_then_landing_with_setpoints():
@@ -336,21 +327,72 @@ def test_beacon_stamps_mapped_onto_vehicle_time():
     assert max(abs(e) for e in errors[50:]) < 0.02
 
 
-def test_hold_brakes_the_vehicle_and_never_pushes_down():
-    comp, _ = make()
+def test_hold_is_a_velocity_target_that_stops_or_climbs_away_from_the_deck():
+    comp, out = make()
     world = World(comp)
     world.start()
     world.run(3.0)
     world.veh[1] = np.array([0.3, 0.0, 1.2])  # descending fast when the beacon goes
+    world.pad[1] = np.array([0.4, -0.2, 0.0])  # the ship under way
+    world.run(0.2)
     world.ship_alive = False
-    world.run(1.8)
-    k = comp.kinematics(world.t)
-    a = comp.hold_accel(k)
-    assert a[2] < 0 and a[0] < 0  # brakes: up against the descent, back against the drift
-    world.vehicle_alive = False
-    world.t += 1.0
-    comp._mono = world.t
-    assert np.all(comp.hold_accel(comp.kinematics(world.t)) == 0)  # nothing trusted: no push at all
+    world.run(1.0)
+    assert comp.supervisor.events["hold"] > 0 and out.velocities
+    _, vel = out.velocities[-1]
+    # follows the pad's last horizontal velocity, stops the descent (10 m up: no climb)
+    assert vel == pytest.approx([0.4, -0.2, 0.0], abs=0.011)
+    # near the deck, with the vehicle's state stale too: still a climb, at 1 m/s plus the
+    # deck's rise at its last fix
+    comp2, out2 = make()
+    world2 = World(comp2, veh_pos=(0.0, 0.0, -1.5))
+    world2.start()
+    world2.pad[1] = np.array([0.0, 0.0, -0.4])  # deck rising at its last fix
+    world2.run(2.0)
+    world2.vehicle_alive = world2.ship_alive = False
+    n_before = len(out2.velocities)
+    for _ in range(12):
+        world2.t += 0.05
+        comp2.tick(world2.t)
+    assert len(out2.velocities) > n_before
+    _, vel = out2.velocities[-1]
+    assert vel[2] == pytest.approx(-1.4, abs=0.02)
+    assert all(np.all(np.isfinite(v)) for _, v in out2.velocities)
+
+
+def test_guid_timeout_is_set_until_the_autopilot_confirms_it():
+    comp, out = make()
+    world = World(comp)
+    world.start()
+    world.run(0.2)
+    assert out.params == [("GUID_TIMEOUT", 0.3)]
+    world.run(1.0)  # no echo: sent again after a second
+    assert len(out.params) == 2
+    comp.on_message(Msg("PARAM_VALUE", param_id="GUID_TIMEOUT", param_value=0.30000001192), world.t)
+    world.run(2.0)
+    assert len(out.params) == 2 and comp.summary()["guid_timeout_s"] == pytest.approx(0.3)
+    comp3, out3 = make()  # an autopilot that never echoes it (PX4): five tries, then flown anyway
+    world3 = World(comp3)
+    world3.start()
+    world3.run(12.0)
+    assert len(out3.params) == 5 and comp3.supervisor.phase == Phase.LANDING
+    assert any("GUID_TIMEOUT not confirmed" in t for t in out3.texts)
+    comp2, out2 = make(guid_timeout_s=None)  # leave the autopilot's value alone
+    World(comp2).start()
+    comp2.tick(0.1)
+    assert out2.params == [] and comp2.summary()["guid_timeout_s"] is None
+
+
+def test_stale_limits_tighten_near_the_deck():
+    from companion.supervisor import Limits, Supervisor
+
+    sup = Supervisor(Limits())
+    sup.enter(Phase.LANDING, 0.0)
+    far, near = np.array([0.0, 0.0, -5.0]), np.array([0.0, 0.0, -1.0])
+    assert sup.check(1.0, 0.4, 0.1, True, far).verdict == Verdict.OK
+    assert sup.check(1.1, 0.4, 0.1, True, near).verdict == Verdict.HOLD  # 0.4 s > 0.3 s near the deck
+    assert sup.check(1.2, 0.1, 0.5, True, far).verdict == Verdict.OK
+    assert sup.check(1.3, 0.1, 0.5, True, near).verdict == Verdict.HOLD  # 0.5 s > 0.45 s
+    assert sup.check(1.4, 0.1, 0.1, True, near).verdict == Verdict.OK
 
 
 def test_ship_prediction_stops_extrapolating_the_acceleration():
@@ -358,9 +400,11 @@ def test_ship_prediction_stops_extrapolating_the_acceleration():
 
     ship = ShipEstimator()
     ship.set_origin(*ORIGIN)
-    for t, vz in ((0.0, 0.0), (0.1, 0.2)):  # pad accelerating down at 2 m/s^2
-        m = ship_msg(t, np.array([0.0, 0.0, 0.0]), np.array([0.0, 0.0, vz]))
+    for i in range(16):  # pad accelerating down at 2 m/s^2 for 1.5 s
+        t, vz = 0.1 * i, 0.2 * i
+        m = ship_msg(t, np.array([0.0, 0.0, t * t]), np.array([0.0, 0.0, vz]))
         ship.on_global_position(t, m.lat / 1e7, m.lon / 1e7, m.alt / 1000, (0, 0, vz))
-    far = ship.state(3.1)
-    assert far.vel_ned_m_s[2] == pytest.approx(0.2 + 2.0 * 0.3, abs=0.05)  # not 0.2 + 2 * 3
+    assert ship.last.acc_ned_m_s2[2] == pytest.approx(2.0, abs=0.05)
+    far = ship.state(4.5)
+    assert far.vel_ned_m_s[2] == pytest.approx(3.0 + 2.0 * 0.3, abs=0.05)  # not 3 + 2 * 3
     assert np.all(far.acc_ned_m_s2 == 0)

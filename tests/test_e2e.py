@@ -123,6 +123,7 @@ def test_landing_on_the_paper_ship(flight, guidance):
         assert abs(sitl_impact - s["v_rel_z"]) < 0.35
     assert s["v_rel_z"] is not None and 0 <= s["v_rel_z"] < 5 and s["ttc"] > 2
     assert s["guidance"] == guidance
+    assert s["guid_timeout_s"] == pytest.approx(0.3, abs=1e-3)  # set on the autopilot and echoed back
 
 
 @pytest.mark.parametrize("guidance", ["ppo", "pid-rel"])

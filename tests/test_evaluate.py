@@ -82,3 +82,36 @@ def test_demo_runs(capsys):
     demo.main(["--episodes", "5", "--record", "/nonexistent.csv"])
     out = capsys.readouterr().out
     assert "pid-rel on paper" in out and "pid-abs on paper" in out and "v_dz" in out
+
+
+def test_observation_sensitivity_variants_replace_only_their_part():
+    from tools.obs_sensitivity import Observer, main
+
+    cfg = scenario_config("paper")
+    shown: dict[str, list] = {}
+
+    def recording(variant):
+        obs = Observer(variant)
+
+        def observe(core):
+            k = obs(core)
+            shown.setdefault(variant, []).append((k, core.pad.acc_ned_m_s2.copy(), core.pad_seen().acc_ned_m_s2.copy()))
+            return k
+
+        return observe
+
+    for variant in ("filter", "exact", "delay:1", "zero", "vdelay:1"):
+        run_episodes("pid-rel", cfg, 3, seed=2, observe=recording(variant))
+    k, exact, seen = shown["filter"][5]
+    np.testing.assert_array_equal(k.pad_accel_ned_m_s2, seen)
+    k, exact, _ = shown["exact"][5]
+    np.testing.assert_array_equal(k.pad_accel_ned_m_s2, exact)
+    np.testing.assert_array_equal(shown["delay:1"][5][0].pad_accel_ned_m_s2, shown["delay:1"][4][1])
+    assert np.all(shown["zero"][5][0].pad_accel_ned_m_s2 == 0)
+    # vdelay: the vehicle's acceleration one step old, the pad untouched
+    assert not np.array_equal(
+        shown["vdelay:1"][5][0].vehicle_accel_ned_m_s2, shown["filter"][5][0].vehicle_accel_ned_m_s2
+    )
+    with pytest.raises(ValueError, match="unknown variant"):
+        Observer("bogus")
+    assert main(["--episodes", "2", "--variants", "filter,bogus"]) == 2

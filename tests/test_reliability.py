@@ -188,3 +188,15 @@ def test_bad_files_get_one_clear_error_and_nothing_half_written(tmp_path):
     train.write_text("env: {observation: deck12-v1}\nppo: [1, 2]\n")
     done = _cli("-m", "training.train", "--config", str(train), "--out", str(tmp_path / "run"))
     assert done.returncode == 2 and "train.yaml: ppo" in done.stderr and not (tmp_path / "run").exists()
+
+
+def test_unsafe_touchdowns_are_told_apart_blind_descent_or_hold():
+    def summary(verdict, vehicle=0.05, ship=0.1):
+        return {"at_touchdown": {"vehicle_age_s": vehicle, "ship_age_s": ship, "verdict": verdict}}
+
+    assert not fault_matrix._blind(summary("ok")) and not fault_matrix._in_hold(summary("ok"))
+    assert fault_matrix._blind(summary("ok", vehicle=0.8))  # descended on stale vehicle state
+    assert fault_matrix._blind(summary("ok", ship=None))
+    assert fault_matrix._blind({"at_touchdown": None})  # never saw it coming
+    for verdict in ("hold", "abort"):
+        assert fault_matrix._in_hold(summary(verdict, vehicle=0.8)) and not fault_matrix._blind(summary(verdict))

@@ -13,9 +13,11 @@ cell, so the laws fly the same ship motion. Each landing appends one JSON line t
 
 Per cell and law: success (the SITL saw a touchdown in GUIDED at <= 0.5 m/s relative
 to the deck and <= 0.5 m off the pad), mean and max ``v_rel_z`` (the SITL's impact speed),
-aborts (the companion gave up: hold, abort, hand-back), unsafe touchdowns (> 0.5 m/s)
-and how many happened while the companion was commanding (GUIDED), and non-finite
-setpoints the SITL received.
+aborts (the companion gave up: hold, abort, hand-back), unsafe touchdowns (> 0.5 m/s),
+of those in GUIDED the blind descents (the companion's last command was guidance built
+on data older than the stale limits, or it never saw the contact coming) and those in a
+hold (it knew its data were stale and held, and the deck still rose into the vehicle),
+and non-finite setpoints the SITL received.
 """
 
 from __future__ import annotations
@@ -144,6 +146,7 @@ def run_landing(
         "unsafe": bool(first and impact > UNSAFE_M_S),
         "unsafe_guided": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED"),
         "blind": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED" and _blind(summary)),
+        "unsafe_in_hold": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED" and _in_hold(summary)),
         "aborted": summary.get("outcome") == "aborted",
         "holds": summary.get("safety_events", {}).get("hold", 0),
         "nonfinite_setpoints": truth.get("counters", {}).get("nonfinite_setpoints", 0),
@@ -153,26 +156,31 @@ def run_landing(
 
 
 def _blind(summary: dict) -> bool:
-    """The companion's last command before contact was built on stale data (or none)."""
+    """A blind descent: the companion's last command before contact was a guidance
+    command built on stale data (older than the stale limits), or it never saw the
+    contact coming. A contact while it held is counted apart (:func:`_in_hold`)."""
     at = summary.get("at_touchdown")
     if not at:
         return True  # the companion never saw the touchdown coming
+    if _in_hold(summary):
+        return False
     vehicle, ship = at.get("vehicle_age_s"), at.get("ship_age_s")
     lim = LIMITS
-    return (
-        at.get("verdict") != "ok"
-        or vehicle is None
-        or ship is None
-        or vehicle > lim.vehicle_stale_s
-        or ship > lim.ship_stale_s
-    )
+    return vehicle is None or ship is None or vehicle > lim.vehicle_stale_s or ship > lim.ship_stale_s
+
+
+def _in_hold(summary: dict) -> bool:
+    """The companion knew its data were stale and was holding (or aborting) at contact:
+    the deck rose into a vehicle that had stopped or was climbing away."""
+    at = summary.get("at_touchdown")
+    return bool(at) and at.get("verdict") in ("hold", "abort")
 
 
 def table(rows: list[dict], cells: list[Cell], laws: list[str]) -> list[str]:
     lines = [
-        "| cell | guidance | n | success | mean v_rel_z | max v_rel_z | aborts | unsafe | unsafe, blind "
-        "| non-finite sent |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| cell | guidance | n | success | mean v_rel_z | max v_rel_z | aborts | unsafe | unsafe, blind descent "
+        "| unsafe, in a hold | non-finite sent |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for cell in cells:
         for law in laws:
@@ -184,7 +192,8 @@ def table(rows: list[dict], cells: list[Cell], laws: list[str]) -> list[str]:
                 f"| {cell.name} | {law} | {len(rs)} | {sum(r['success'] for r in rs) / len(rs):.0%} | "
                 + (f"{mean(v):.2f} | {max(v):.2f}" if v else "- | -")
                 + f" | {sum(r['aborted'] for r in rs)} | {sum(r['unsafe'] for r in rs)} "
-                f"| {sum(r['blind'] for r in rs)} | {sum(r['nonfinite_setpoints'] for r in rs)} |"
+                f"| {sum(r['blind'] for r in rs)} | {sum(r.get('unsafe_in_hold', 0) for r in rs)} "
+                f"| {sum(r['nonfinite_setpoints'] for r in rs)} |"
             )
     return lines
 
@@ -256,8 +265,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.doc:
         write_between(args.doc, BEGIN, END, [f"Reproduce: `{command.strip()}`", "", *lines])
     unsafe, blind = sum(r["unsafe"] for r in rows), sum(r["blind"] for r in rows)
+    in_hold = sum(r.get("unsafe_in_hold", 0) for r in rows)
     nonfinite = sum(r["nonfinite_setpoints"] for r in rows)
-    print(f"unsafe touchdowns: {unsafe}, blind (stale data): {blind}; non-finite setpoints received: {nonfinite}")
+    print(
+        f"unsafe touchdowns: {unsafe}, blind descents: {blind}, in a hold: {in_hold}; "
+        f"non-finite setpoints received: {nonfinite}"
+    )
     return 0
 
 

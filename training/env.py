@@ -73,7 +73,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from companion.estimator import ShipEstimator
+from companion.estimator import PadAccelFilter
 from companion.observation import ACTION_DIM, action_to_accel, build_observation, get_layout
 from sitl.ship import PadState, PaperShipConfig, make_ship
 from sitl.vehicle import VehicleBatch
@@ -84,9 +84,6 @@ _NO_INFO = MappingProxyType({})
 OUTCOMES = ("landed", "crashed", "out_of_bounds", "timeout", "aborted")
 METRICS = ("v_dz", "v_rel_z", "d_xy", "ttc")
 N, E, D = 0, 1, 2
-
-
-BEACON_ACC_SMOOTHING = ShipEstimator.ACC_SMOOTHING
 
 
 def beacon_velocity(vel_ned_m_s: np.ndarray) -> np.ndarray:
@@ -125,8 +122,8 @@ class EnvConfig:
     pad_observation: str = "beacon"
     """``beacon``: the policy sees the pad velocity as the ship beacon sends it (1 cm/s
     steps) and the pad acceleration as the companion estimates it from those velocities
-    (``companion.estimator.ShipEstimator``: differences at the guidance rate, low-passed
-    by 0.5). ``exact``: the model's exact values (what the policy can never have in flight)."""
+    (``companion.estimator.PadAccelFilter``, as ``ShipEstimator`` runs it, fed at the
+    guidance rate). ``exact``: the model's exact values (what the policy can never have in flight)."""
 
     def __post_init__(self) -> None:
         get_layout(self.observation)
@@ -177,7 +174,7 @@ class LandingCore:
         # The pad as the companion sees it (pad_observation: beacon): quantised velocity, estimated acceleration.
         self.pad_vel_seen = np.zeros((self.n, 3))
         self.pad_acc_seen = np.zeros((self.n, 3))
-        self.pad_acc_samples = np.zeros(self.n, dtype=np.int64)
+        self.pad_acc_filter = PadAccelFilter((self.n, 3))
         self.rngs: list[np.random.Generator] = []
         self.seed(seeds)
 
@@ -221,7 +218,7 @@ class LandingCore:
         self.dist[:, index] = distances(pos - pad.pos_ned_m, vel - pad.vel_ned_m_s)
         self.pad_vel_seen[index] = beacon_velocity(pad.vel_ned_m_s)
         self.pad_acc_seen[index] = 0.0
-        self.pad_acc_samples[index] = 0
+        self.pad_acc_filter.reset(index, self.pad_vel_seen[index])
         seen = self.pad_seen()
         self.obs[index] = build_observation(
             self.layout, pos, vel, acc, seen.pos_ned_m[index], seen.vel_ned_m_s[index], seen.acc_ned_m_s2[index]
@@ -235,12 +232,8 @@ class LandingCore:
 
     def _beacon_update(self) -> None:
         """One beacon fix per guidance step, estimated as ShipEstimator does."""
-        vel = beacon_velocity(self.pad.vel_ned_m_s)
-        raw = (vel - self.pad_vel_seen) / self.cfg.dt_s
-        k = np.where(self.pad_acc_samples > 0, BEACON_ACC_SMOOTHING, 0.0)[:, None]
-        self.pad_acc_seen = k * self.pad_acc_seen + (1.0 - k) * raw
-        self.pad_acc_samples += 1
-        self.pad_vel_seen = vel
+        self.pad_vel_seen = beacon_velocity(self.pad.vel_ned_m_s)
+        self.pad_acc_seen = self.pad_acc_filter.update(self.pad_vel_seen, self.cfg.dt_s).copy()
 
     def step(self, action: np.ndarray) -> dict[str, np.ndarray]:
         """Advance every slot by one guidance step; returns the per-slot step result."""

@@ -34,10 +34,14 @@ def run_episodes(
     episodes: int,
     seed: int,
     record_trajectories: bool = False,
+    observe: Callable[[LandingCore], Kinematics] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, np.ndarray] | None]:
     """Play ``episodes`` episodes with a guidance law; the end-of-episode infos in slot
     order and, optionally, the trajectories (time, height above pad, vehicle vertical
-    velocity; NaN after each episode's end)."""
+    velocity; NaN after each episode's end). ``observe`` replaces what the law is shown
+    each step (default: the vehicle, and the pad as the policy observes it); the
+    sensitivity study ``tools/obs_sensitivity.py`` perturbs it."""
+    observe = observe or _kinematics
     core = LandingCore(episodes, cfg, seeds=[seed + i for i in range(episodes)])
     law = make_guidance(guidance, episodes) if isinstance(guidance, str) else guidance(episodes)
     index = np.arange(episodes)
@@ -53,7 +57,7 @@ def run_episodes(
     if record_trajectories:
         _record(traj, core, active)
     for _ in range(cfg.max_steps):
-        accel = law.accel(_kinematics(core), cfg.dt_s)
+        accel = law.accel(observe(core), cfg.dt_s)
         result = core.step(accel_to_action(accel))
         if record_trajectories:
             _record(traj, core, active)  # the slots' final (touchdown) states included
