@@ -21,7 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink import mavutil
 
-from companion.estimator import ClockOffset, ShipEstimator, VehicleClock, VehicleEstimator
+from companion.estimator import ClockOffset, RoundTrip, ShipEstimator, VehicleClock, VehicleEstimator
 from companion.guidance import GuidanceLaw, Kinematics, PidRel
 from companion.observation import ACCEL_LIMIT_NED_M_S2
 from companion.supervisor import Limits, Phase, Supervisor, Verdict
@@ -45,6 +45,7 @@ class Outbox(Protocol):
     def setpoint(self, accel_ned_m_s2: np.ndarray, time_boot_ms: int) -> None: ...
     def velocity(self, vel_ned_m_s: np.ndarray, time_boot_ms: int) -> None: ...
     def param_set(self, name: str, value: float) -> None: ...
+    def timesync(self, ts1: int) -> None: ...
     def command(self, command: int, *params: float) -> None: ...
     def set_mode(self, custom_mode: int) -> None: ...
     def status(self, severity: int, text: str) -> None: ...
@@ -66,6 +67,13 @@ class CompanionConfig:
     acceleration target persists until it times out (3 s by default), so a lost uplink
     would keep the last command going; at 0.3 s (three setpoints at 10 Hz) the autopilot
     brakes and holds instead. ArduPilot Copter's parameter; a PX4 user sets COM_OF_LOSS_T."""
+    latency_lead: bool = False
+    """Fly the guidance law on the state predicted one link round trip ahead (TIMESYNC):
+    the data are half a round trip old when they arrive and the command takes effect half a
+    round trip after it is sent; the policy was trained with neither. Off by default: in
+    the fault matrix's 50 ms cell it gained nothing (docs/reliability.md). The round trip
+    is measured and reported (summary ``round_trip_s``) either way."""
+    max_lead_s: float = 0.4
     limits: Limits = field(default_factory=Limits)
 
 
@@ -104,6 +112,8 @@ class Companion:
         self.guid_timeout_confirmed: float | None = None  # the autopilot's echo of our GUID_TIMEOUT
         self._guid_timeout_sent_mono = -math.inf
         self._guid_timeout_tries = 0
+        self.round_trip = RoundTrip()
+        self._timesync_sent_mono = -math.inf
         self.touchdown: Touchdown | None = None
         self.outcome: str | None = None
         self.reason = ""
@@ -187,6 +197,8 @@ class Companion:
                 if self.guid_timeout_confirmed is None:
                     self.log(f"companion: autopilot {GUID_TIMEOUT} = {msg.param_value:.2f} s")
                 self.guid_timeout_confirmed = float(msg.param_value)
+        elif mtype == "TIMESYNC" and msg.tc1 != 0:  # the autopilot's echo of one of our requests
+            self.round_trip.on_reply(msg.ts1, mono_s, self.clock.rate)
         elif mtype == "STATUSTEXT":
             self.log(f"vehicle: {msg.text}")
 
@@ -297,6 +309,9 @@ class Companion:
         if phase in (Phase.DONE, Phase.ABORTED):
             return
         self._configure_autopilot(mono_s)
+        if "heartbeat" in self.seen and mono_s - self._timesync_sent_mono >= self.TIMESYNC_PERIOD_S:
+            self._timesync_sent_mono = mono_s
+            self.out.timesync(self.round_trip.request(mono_s))
         if phase == Phase.GATES:
             if self.gates_since_mono is None:
                 self.gates_since_mono = mono_s
@@ -353,7 +368,7 @@ class Companion:
             if self.touchdown is not None:
                 self._touchdown(now)
                 return
-            accel = self.law.accel(k, 1.0 / self.cfg.rate_hz)[0]
+            accel = self.law.accel(self.predicted(k, now), 1.0 / self.cfg.rate_hz)[0]
             if not np.all(np.isfinite(accel)):
                 self._abort(now, "non-finite action")
                 return
@@ -388,6 +403,21 @@ class Companion:
             rise = max(0.0, -float(last_pad.vel_ned_m_s[2]))
             target[2] = -min(self.HOLD_CLIMB_M_S + rise, self.HOLD_MAX_CLIMB_M_S)
         return target
+
+    TIMESYNC_PERIOD_S = 1.0  # wall seconds between TIMESYNC requests
+
+    def predicted(self, k: Kinematics, now: float) -> Kinematics:
+        """The state ``lead_s`` ahead (``latency_lead``), extrapolated as between messages."""
+        lead = self.lead_s()
+        ahead = self.kinematics(now + lead) if lead > 0 else None
+        return k if ahead is None else ahead
+
+    def lead_s(self) -> float:
+        """How far ahead the guidance law's state is predicted: the measured round trip."""
+        rtt = self.round_trip.estimate_s()
+        if not self.cfg.latency_lead or rtt is None:
+            return 0.0
+        return min(max(rtt, 0.0), self.cfg.max_lead_s)
 
     GUID_TIMEOUT_RETRY_S = 1.0  # wall seconds between PARAM_SETs until the autopilot echoes it
     GUID_TIMEOUT_TRIES = 5  # then give up: an autopilot without it (PX4: COM_OF_LOSS_T) never echoes
@@ -531,5 +561,7 @@ class Companion:
         out["policy"] = policy
         out["safety_events"] = dict(self.supervisor.events)
         out["guid_timeout_s"] = self.guid_timeout_confirmed  # None: not set, or not confirmed
+        out["round_trip_s"] = self.round_trip.estimate_s()  # TIMESYNC, vehicle seconds (None: no echo)
+        out["lead_s"] = self.lead_s()
         out["messages"] = dict(self.counts, rejected_vehicle=self.vehicle.rejected, rejected_ship=self.ship.rejected)
         return out

@@ -121,6 +121,46 @@ class VehicleClock:
         return self._last
 
 
+class RoundTrip:
+    """Link round-trip time from TIMESYNC: the companion stamps a request with its own
+    clock (``ts1``), the autopilot echoes the stamp with its time in ``tc1`` (ArduPilot and
+    PX4 both answer), and the wall time to the echo, times the vehicle clock's rate, is
+    the round trip in vehicle seconds. The estimate is the median of the last few, so a
+    late echo does not move it; only echoes of stamps this companion sent count."""
+
+    KEEP = 9  # round trips in the median
+    MAX_PENDING = 16
+    MAX_RTT_WALL_S = 2.0
+
+    def __init__(self) -> None:
+        self._pending: dict[int, float] = {}  # ts1 sent -> wall time
+        self._samples: list[float] = []
+
+    def request(self, mono_s: float) -> int:
+        """The ``ts1`` to send (nanoseconds of the local clock)."""
+        ts1 = int(mono_s * 1e9)
+        self._pending[ts1] = mono_s
+        while len(self._pending) > self.MAX_PENDING:
+            self._pending.pop(next(iter(self._pending)))
+        return ts1
+
+    def on_reply(self, ts1: int, mono_s: float, rate: float) -> bool:
+        """An echo arrived at wall time ``mono_s``; False unless it answers one of ours."""
+        sent = self._pending.pop(ts1, None)
+        if sent is None or not finite(rate) or rate <= 0 or not 0.0 <= mono_s - sent <= self.MAX_RTT_WALL_S:
+            return False
+        self._samples = [*self._samples[-(self.KEEP - 1) :], (mono_s - sent) * rate]
+        return True
+
+    @property
+    def samples(self) -> int:
+        return len(self._samples)
+
+    def estimate_s(self) -> float | None:
+        """The round trip in vehicle seconds (median), None before the first echo."""
+        return float(np.median(self._samples)) if self._samples else None
+
+
 class ClockOffset:
     """Maps another system's timestamps (the beacon's ``time_boot_ms``) onto vehicle time.
 

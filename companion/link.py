@@ -156,6 +156,10 @@ class MavlinkLink:
             mavlink.MAVLink_param_set_message(*self.target, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
         )
 
+    def timesync(self, ts1: int) -> None:
+        """A TIMESYNC request (tc1 = 0): the autopilot echoes ``ts1`` with its own time."""
+        self._send(mavlink.MAVLink_timesync_message(0, int(ts1)))
+
     def set_mode(self, custom_mode: int) -> None:
         self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)
 

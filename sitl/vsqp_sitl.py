@@ -566,6 +566,12 @@ class Sitl:
             if not all(math.isfinite(x) for x in fields_):
                 self.counters["nonfinite_setpoints"] += 1
 
+    def on_timesync(self, link: Link, msg) -> None:
+        """Answer a TIMESYNC request as ArduPilot does: the sender's ts1 back, with tc1
+        this autopilot's time (ns, simulated clock); echoes (tc1 != 0) need no answer."""
+        if msg.tc1 == 0:
+            link.send(link.vehicle, mavlink.MAVLink_timesync_message(max(1, int(self.t_s * 1e9)), msg.ts1))
+
     def on_param_request_list(self, link: Link, msg) -> None:
         names = self.ap.params.names()
         for i, name in enumerate(names):

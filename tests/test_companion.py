@@ -43,6 +43,7 @@ class Outbox:
     texts: list = field(default_factory=list)
     velocities: list = field(default_factory=list)
     params: list = field(default_factory=list)
+    timesyncs: list = field(default_factory=list)
 
     def setpoint(self, accel, time_boot_ms):
         self.setpoints.append((time_boot_ms, np.array(accel)))
@@ -52,6 +53,9 @@ class Outbox:
 
     def param_set(self, name, value):
         self.params.append((name, value))
+
+    def timesync(self, ts1):
+        self.timesyncs.append(ts1)
 
     def command(self, command, *params):
         self.commands.append((command, params))
@@ -380,6 +384,57 @@ def test_guid_timeout_is_set_until_the_autopilot_confirms_it():
     World(comp2).start()
     comp2.tick(0.1)
     assert out2.params == [] and comp2.summary()["guid_timeout_s"] is None
+
+
+def test_round_trip_from_timesync_echoes():
+    from companion.estimator import RoundTrip
+
+    rt = RoundTrip()
+    assert rt.estimate_s() is None
+    for k in range(5):
+        ts1 = rt.request(10.0 + k)
+        assert rt.on_reply(ts1, 10.0 + k + 0.01 * (k + 1), rate=10.0)  # wall 10-50 ms at speed-up 10
+    assert rt.estimate_s() == pytest.approx(0.3)  # the median, in vehicle seconds
+    assert not rt.on_reply(12345, 20.0, 10.0)  # not one of ours
+    ts1 = rt.request(30.0)
+    assert rt.on_reply(ts1, 30.01, 1.0) and not rt.on_reply(ts1, 30.02, 1.0)  # each echo once
+
+
+class RecordingLaw(PidRel):
+    def __init__(self):
+        super().__init__(1)
+        self.seen = []
+
+    def accel(self, k, dt_s):
+        self.seen.append(k)
+        return super().accel(k, dt_s)
+
+
+def test_guidance_is_flown_one_round_trip_ahead():
+    law = RecordingLaw()
+    comp, out = make(law=law, latency_lead=True)
+    world = World(comp)
+    world.start()
+    world.veh[1] = np.array([0.0, 0.0, 0.5])  # descending at 0.5 m/s
+    world.run(1.0)
+    assert out.timesyncs  # asked once the vehicle's heartbeat was in
+    sent = out.timesyncs[-1]
+    comp.on_message(Msg("TIMESYNC", tc1=123, ts1=sent), sent / 1e9 + 0.2)  # echoed 0.2 s later (speed-up 1)
+    lead = comp.lead_s()
+    assert lead == pytest.approx(0.2, abs=1e-6)
+    world.run(3.0)
+    assert comp.supervisor.phase == Phase.LANDING and law.seen
+    now = comp.clock.now(world.t)
+    ahead, k_now = comp.predicted(comp.kinematics(now), now), comp.kinematics(now + lead)
+    np.testing.assert_allclose(ahead.vehicle_pos_ned_m, k_now.vehicle_pos_ned_m)
+    np.testing.assert_allclose(ahead.pad_pos_ned_m, k_now.pad_pos_ned_m)
+    # and that is what the law was shown: 0.5 m/s * lead lower than the state at the tick
+    at_tick = comp.kinematics(now).vehicle_pos_ned_m[0, 2]
+    assert law.seen[-1].vehicle_pos_ned_m[0, 2] == pytest.approx(at_tick + 0.5 * lead, abs=0.03)
+    assert comp.summary()["round_trip_s"] == pytest.approx(lead)
+    comp2, _ = make()  # the default: measured, not used
+    comp2.round_trip = comp.round_trip
+    assert comp2.lead_s() == 0.0 and comp2.summary()["round_trip_s"] == pytest.approx(lead)
 
 
 def test_stale_limits_tighten_near_the_deck():

@@ -84,7 +84,7 @@ def test_demo_runs(capsys):
     assert "pid-rel on paper" in out and "pid-abs on paper" in out and "v_dz" in out
 
 
-def test_observation_sensitivity_variants_replace_only_their_part():
+def test_observation_sensitivity_variants_replace_only_their_part(tmp_path):
     from tools.obs_sensitivity import Observer, main
 
     cfg = scenario_config("paper")
@@ -115,3 +115,7 @@ def test_observation_sensitivity_variants_replace_only_their_part():
     with pytest.raises(ValueError, match="unknown variant"):
         Observer("bogus")
     assert main(["--episodes", "2", "--variants", "filter,bogus"]) == 2
+    doc = tmp_path / "log.md"
+    doc.write_text("# log\n")
+    assert main(["--episodes", "2", "--variants", "filter,exact", "--doc", str(doc)]) == 0
+    assert "| `exact` |" in doc.read_text() and "Reproduce: `python -m tools.obs_sensitivity" in doc.read_text()

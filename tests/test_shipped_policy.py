@@ -3,10 +3,11 @@
 The issue asks for success >= 95 % and mean v_dz <= 0.15 m/s. The policy shipped now does
 not reach that. Since 2026-12-13 the evaluation gives the policy the pad as the beacon
 and the companion see it (cm/s velocities, estimated acceleration: docs/training_log.md),
-which on the paper's model costs success: 81 % and 0.24 m/s mean v_dz on 200 episodes
-(84 % on these 50). The guard holds it at that measured level with a margin for 50
-episodes: success >= 75 %, mean v_dz <= 0.40 m/s. Tighten both to the issue's figures
-when a policy meets them.
+which on the paper's model costs success. The policy shipped since the pad acceleration
+filter (trained from scratch, 2026-12-13): 84.5 % and 0.25 m/s mean v_dz on 200 episodes
+(seed 0), 82 % and 0.29 m/s on these 50. The guard holds it near that measured level
+with a margin for 50 episodes: success >= 75 %, mean v_dz <= 0.40 m/s. Tighten both to
+the issue's figures when a policy meets them.
 """
 
 import pytest

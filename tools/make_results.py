@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         "--train-run",
         type=Path,
         nargs="+",
-        default=[Path("runs/default"), Path("runs/default_s23"), Path("runs/default_beacon_ft")],
+        default=[Path("runs/default")],
         help="the training run directories of the policy, in order (their costs add up)",
     )
     p.add_argument("--out", type=Path, default=Path("docs"))
@@ -147,9 +147,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{steps:,} env steps in {wall:.0f} s wall ({steps / wall:,.0f} steps/s) on this 2-core machine "
             f"({parts}; run directories {', '.join(str(r) for r in args.train_run)}). "
             "Reproduce from scratch: `vsqp-train --config training/configs/default.yaml --out runs/default` "
-            "(24M steps, exact pad observation), then `vsqp-train --config training/configs/default_beacon.yaml "
-            "--resume runs/default/model.zip --out runs/default_beacon_ft` (8M steps on the beacon's pad "
-            "observation); the shipped file is the second run's `policy.npz`.",
+            "(one run, three curriculum stages, on the beacon's pad observation); the shipped file is its "
+            "`policy.npz`.",
         ]
     rows = [
         (f, json.loads(f.read_text()))

@@ -18,7 +18,10 @@ variant's alone. Used to find why the policy loses on the paper's case what it h
 the exact pad acceleration (``docs/training_log.md``).
 
     python -m tools.obs_sensitivity [--guidance ppo] [--scenario paper] [--episodes 200]
-           [--variants filter,exact,delay:2,noise:0.2,vdelay:1]
+           [--variants filter,exact,delay:2,noise:0.2,vdelay:1] [--doc docs/training_log.md]
+
+With ``--doc`` the table goes into that markdown file between
+``<!-- obs-sensitivity:begin -->`` and ``<!-- obs-sensitivity:end -->``.
 """
 
 from __future__ import annotations
@@ -34,6 +37,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from companion.guidance import Kinematics  # noqa: E402
 from training.env import LandingCore, env_config  # noqa: E402
 from training.evaluate import run_episodes, scenario_config, summarise  # noqa: E402
+from vsqp_common.files import write_between  # noqa: E402
+
+BEGIN, END = "<!-- obs-sensitivity:begin -->", "<!-- obs-sensitivity:end -->"
 
 
 class Observer:
@@ -78,10 +84,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--variants", default="filter,exact,delay:1,delay:2,noise:0.2,noise:0.4,zero,vdelay:0.5,vdelay:1")
+    p.add_argument("--doc", type=Path, help="write the table into this markdown file between the markers")
     args = p.parse_args(argv)
     cfg = scenario_config(args.scenario, env_config({}))
     print(f"{args.guidance} on {args.scenario}, {args.episodes} episodes, seed {args.seed}")
     print(f"{'variant':<12} {'success':>8} {'mean v_rel_z':>13} {'vs filter':>10}")
+    rows = ["| variant | success | mean v_rel_z | vs filter |", "|---|---:|---:|---:|"]
     variants = args.variants.split(",")
     try:
         observers = [Observer(variant, args.seed) for variant in variants]
@@ -96,6 +104,10 @@ def main(argv: list[str] | None = None) -> int:
         base = success if variant == "filter" else base
         delta = "" if base is None else f"{100 * (success - base):+9.1f}%"
         print(f"{variant:<12} {100 * success:>7.1f}% {s['v_rel_z']['mean']:>13.3f} {delta:>10}")
+        rows.append(f"| `{variant}` | {100 * success:.1f} % | {s['v_rel_z']['mean']:.3f} | {delta.strip()} |")
+    if args.doc:
+        command = "python -m tools.obs_sensitivity " + " ".join(argv if argv is not None else sys.argv[1:])
+        write_between(args.doc, BEGIN, END, [f"Reproduce: `{command.strip()}`", "", *rows])
     return 0
 
 
