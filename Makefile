@@ -47,13 +47,14 @@ bench: $(STAMP)
 	$(PY) tools/bench/sitl_speed.py
 	$(PY) tools/bench/companion_latency.py
 	$(PY) tools/bench/train_speed.py
+	$(PY) tools/bench/pad_accel.py
 
 results: $(STAMP) data
 	$(PY) -m tools.make_results
 
 # Reliability: the fault matrix (SITL + fault relay + companion, docs/reliability.md) and the MAVLink fuzzer.
 fault-matrix: $(STAMP)
-	$(PY) -m tools.fault_matrix --episodes 20 --doc docs/reliability.md
+	$(PY) -m tools.fault_matrix --episodes 20 --jobs 1 --out runs/fault_matrix --doc docs/reliability.md
 
 fuzz: $(STAMP)
 	$(PY) -m tools.fuzz --packets 20000 --json runs/fuzz.json

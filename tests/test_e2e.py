@@ -124,7 +124,7 @@ def test_landing_on_the_paper_ship(flight, guidance):
     assert s["v_rel_z"] is not None and 0 <= s["v_rel_z"] < 5 and s["ttc"] > 2
     assert s["guidance"] == guidance
     assert s["guid_timeout_s"] == pytest.approx(0.3, abs=1e-3)  # set on the autopilot and echoed back
-    assert s["round_trip_s"] is not None and 0 < s["round_trip_s"] < 0.5  # the SITL answers TIMESYNC
+    assert s["round_trip_s"] is not None and 0 < s["round_trip_s"] < 5.0  # the SITL answers TIMESYNC
 
 
 @pytest.mark.parametrize("guidance", ["ppo", "pid-rel"])

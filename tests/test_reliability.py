@@ -77,7 +77,7 @@ def test_spec_is_strict_and_frames_are_classified():
 @pytest.mark.timeout(600)
 def test_reduced_fault_matrix(tmp_path):
     doc = tmp_path / "reliability.md"
-    doc.write_text("# R\n\nbefore\n<!-- fault-matrix:begin -->\nold\n<!-- fault-matrix:end -->\nafter\n")
+    doc.write_text("# R\n\nbefore\n<!-- fault-matrix:begin -->\nSTALE-TABLE\n<!-- fault-matrix:end -->\nafter\n")
     assert fault_matrix.main(["--reduced", "--jobs", "1", "--out", str(tmp_path / "fm"), "--doc", str(doc)]) == 0
     rows = [json.loads(line) for line in (tmp_path / "fm" / "landings.jsonl").read_text().splitlines()]
     assert len(rows) == 6 and {r["cell"] for r in rows} == set(fault_matrix.REDUCED)
@@ -89,7 +89,7 @@ def test_reduced_fault_matrix(tmp_path):
         if r["cell"] == "beacon dropout 3 s":
             assert r["relay"]["down_ship"]["dropped_silent"] > 0 and r["holds"] > 0  # it held while blind
     text = doc.read_text()
-    assert "before" in text and "after" in text and "old" not in text and "| beacon dropout 3 s | ppo |" in text
+    assert "before" in text and "after" in text and "STALE-TABLE" not in text and "| beacon dropout 3 s | ppo |" in text
     # resumable: a second run flies nothing new
     assert fault_matrix.main(["--reduced", "--out", str(tmp_path / "fm")]) == 0
     assert len((tmp_path / "fm" / "landings.jsonl").read_text().splitlines()) == 6

@@ -177,10 +177,10 @@ def main(argv: list[str] | None = None) -> int:
                 )
         lines += [
             "",
-            "`agreement.json` ran the SITL at `--speedup 10`, `agreement_x50.json` at `--speedup 50`. On this "
-            "measured record the SITL loop lands at least as softly as the offline evaluation; on the paper's "
-            "model it lands worse (the clean cell of `docs/reliability.md`: 50 % against 81 % offline), a gap "
-            "not yet isolated.",
+            "`agreement.json` ran the SITL at `--speedup 10`, `agreement_x50.json` at `--speedup 50`; the "
+            "speed-up changes the SITL loop's result (a faster SITL stretches every wall-clock delay of the "
+            "loop). On the paper's model compare the clean-link cell of `docs/reliability.md` with (a) above; "
+            "that gap is not isolated yet.",
         ]
     for study_dir in sorted(args.studies.glob("*")) if args.studies.exists() else []:
         table_md = study_dir / "table.md"
