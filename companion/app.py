@@ -519,23 +519,20 @@ class Companion:
         self.log(f"companion: {outcome}: {reason}")
 
     def _send(self, accel: np.ndarray, now: float) -> None:
-        if not self.guided_armed():
-            return
+        """An acceleration target (guidance, approach, abort), within the action limits."""
         accel = np.clip(np.asarray(accel, float), -ACCEL_LIMIT_NED_M_S2, ACCEL_LIMIT_NED_M_S2)
-        if not np.all(np.isfinite(accel)):
-            return  # never send a non-finite setpoint
-        self.out.setpoint(accel, int(now * 1000) if math.isfinite(now) else 0)
-        self.counts["setpoints"] += 1
-        self.commanding = True
+        self._emit(self.out.setpoint, "setpoints", accel, now)
 
     def _send_velocity(self, vel: np.ndarray, now: float) -> None:
-        if not self.guided_armed():
+        """A velocity target (holds)."""
+        self._emit(self.out.velocity, "velocity_setpoints", np.asarray(vel, float), now)
+
+    def _emit(self, send, counter: str, values: np.ndarray, now: float) -> None:
+        """Send a target while the vehicle is ours (GUIDED, armed); never a non-finite one."""
+        if not self.guided_armed() or not np.all(np.isfinite(values)):
             return
-        vel = np.asarray(vel, float)
-        if not np.all(np.isfinite(vel)):
-            return  # never send a non-finite setpoint
-        self.out.velocity(vel, int(now * 1000) if math.isfinite(now) else 0)
-        self.counts["velocity_setpoints"] += 1
+        send(values, int(now * 1000) if math.isfinite(now) else 0)
+        self.counts[counter] += 1
         self.commanding = True
 
     def _say(self, severity: int, text: str) -> None:

@@ -296,10 +296,8 @@ class PadAccelFilter:
     that suits one noise level lags badly at the other. The measurement variance is
     therefore estimated from the velocities' second differences (which white noise
     dominates; the deck's jerk adds little at 10 Hz), smoothed, and floored at the
-    rounding's. ``runs/exp``-style study, 200 episodes of 40 s at 10 Hz, RMS error of the
-    vertical acceleration against the model's exact value: paper 0.36 m/s^2 (the
-    previous differences low-passed by 0.5: 0.60; signal RMS 0.66), sea state 3 0.06
-    (0.13), sea state 5 0.09 (0.21) (``tools/bench/pad_accel.py``).
+    rounding's. Its error against the model's exact acceleration, beside the differences
+    it replaced: ``tools/bench/pad_accel.py`` (paper 0.36 against 0.60 m/s^2).
 
     Batched: every array is ``shape`` (rows, axes); :meth:`reset` starts rows from one
     velocity, :meth:`update` feeds all rows a new velocity ``dt_s`` after the last (a

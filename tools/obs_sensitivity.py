@@ -45,7 +45,8 @@ BEGIN, END = "<!-- obs-sensitivity:begin -->", "<!-- obs-sensitivity:end -->"
 class Observer:
     """``observe`` for :func:`training.evaluate.run_episodes`: the kinematics the law is
     shown, with one part replaced per the variant. Keeps its own history of the exact
-    values (one entry per guidance step; evaluation never resets a slot mid-run)."""
+    values its variant needs (one entry per guidance step; evaluation never resets a slot
+    mid-run)."""
 
     def __init__(self, variant: str, seed: int = 0):
         self.kind, _, arg = variant.partition(":")
@@ -58,8 +59,10 @@ class Observer:
 
     def __call__(self, core: LandingCore) -> Kinematics:
         v, seen, exact = core.vehicle, core.pad_seen(), core.pad.acc_ned_m_s2
-        self.pad_acc.append(exact.copy())
-        self.veh_acc.append(v.accel_ned_m_s2.copy())
+        if self.kind == "delay":
+            self.pad_acc.append(exact.copy())
+        elif self.kind == "vdelay":
+            self.veh_acc.append(v.accel_ned_m_s2.copy())
         pad_acc, veh_acc = seen.acc_ned_m_s2, v.accel_ned_m_s2
         if self.kind == "exact":
             pad_acc = exact

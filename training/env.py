@@ -173,8 +173,7 @@ class LandingCore:
         self.pad = PadState(np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros((self.n, 3)))
         # The pad as the companion sees it (pad_observation: beacon): quantised velocity, estimated acceleration.
         self.pad_vel_seen = np.zeros((self.n, 3))
-        self.pad_acc_seen = np.zeros((self.n, 3))
-        self.pad_acc_filter = PadAccelFilter((self.n, 3))
+        self.pad_acc_filter = PadAccelFilter((self.n, 3))  # its ``acc`` is the estimate
         self.rngs: list[np.random.Generator] = []
         self.seed(seeds)
 
@@ -217,7 +216,6 @@ class LandingCore:
         self.returns[index] = 0.0
         self.dist[:, index] = distances(pos - pad.pos_ned_m, vel - pad.vel_ned_m_s)
         self.pad_vel_seen[index] = beacon_velocity(pad.vel_ned_m_s)
-        self.pad_acc_seen[index] = 0.0
         self.pad_acc_filter.reset(index, self.pad_vel_seen[index])
         seen = self.pad_seen()
         self.obs[index] = build_observation(
@@ -228,12 +226,13 @@ class LandingCore:
         """The pad as the policy observes it (``pad_observation``)."""
         if self.cfg.pad_observation == "exact":
             return self.pad
-        return PadState(self.pad.pos_ned_m, self.pad_vel_seen, self.pad_acc_seen)
+        # a copy: the filter updates its estimate in place, a PadState handed out must not change
+        return PadState(self.pad.pos_ned_m, self.pad_vel_seen, self.pad_acc_filter.acc.copy())
 
     def _beacon_update(self) -> None:
         """One beacon fix per guidance step, estimated as ShipEstimator does."""
         self.pad_vel_seen = beacon_velocity(self.pad.vel_ned_m_s)
-        self.pad_acc_seen = self.pad_acc_filter.update(self.pad_vel_seen, self.cfg.dt_s).copy()
+        self.pad_acc_filter.update(self.pad_vel_seen, self.cfg.dt_s)
 
     def step(self, action: np.ndarray) -> dict[str, np.ndarray]:
         """Advance every slot by one guidance step; returns the per-slot step result."""
