@@ -3,7 +3,6 @@
 import json
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -144,7 +143,9 @@ def test_takeoff_from_the_deck_then_land(flight):
 def test_pilot_mode_change_mid_descent(flight):
     f = flight(("--speedup", "5", "--ship", "paper"), ("--guidance", "pid-rel"))
     assert f.wait_text("Companion: landing") is not None
-    time.sleep(0.3)  # let it descend a little (wall time is not what the test waits on)
+    # wait until it is descending (the vehicle's own LOCAL_POSITION_NED), not for a fixed time
+    descending = lambda m: m.get_type() == "LOCAL_POSITION_NED" and m.get_srcSystem() == 1 and m.vz > 0.2  # noqa: E731
+    assert wait_for(f.gcs, descending, 30) is not None
     set_mode(f.gcs, "LOITER")
     rc, s, out = f.finish()
     assert rc != 0 and s["outcome"] == "aborted" and "GUIDED" in s["reason"]
