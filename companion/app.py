@@ -22,7 +22,7 @@ import numpy as np
 from pymavlink import mavutil
 
 from companion.estimator import ClockOffset, RoundTrip, ShipEstimator, VehicleClock, VehicleEstimator
-from companion.guidance import GuidanceLaw, Kinematics, PidRel
+from companion.guidance import GuidanceLaw, HoverHold, Kinematics
 from companion.observation import ACCEL_LIMIT_NED_M_S2
 from companion.supervisor import Limits, Phase, Supervisor, Verdict
 
@@ -101,8 +101,8 @@ class Companion:
         self.vehicle = VehicleEstimator()
         self.ship = ShipEstimator()
         self.ship_clock = ClockOffset()
-        self.supervisor = Supervisor(cfg.limits)
-        self.hold_law = PidRel(1, descent_max_m_s=0.0)  # holds height and centres over the pad
+        self.supervisor = Supervisor(cfg.limits, cfg.approach_height_m)
+        self.hold_law = HoverHold(1)  # the approach: holds the point over the pad
         self.mode: int | None = None
         self.armed = False
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
@@ -121,6 +121,7 @@ class Companion:
         self.approach_ok_since_s: float | None = None
         self.last_height_m = math.inf
         self.last_sample: dict[str, float] | None = None
+        self.recent_samples: deque[dict[str, float]] = deque()  # the last CONTACT_WINDOW_S of them
         self.gates_since_mono: float | None = None
         self.commanding = False
         self.status_line = ""
@@ -248,6 +249,8 @@ class Companion:
             pad.acc_ned_m_s2[None],
         )
 
+    CONTACT_WINDOW_S = 0.3  # samples before a contact the autopilot reported that may hold the impact
+
     def _track_contact(self, now_s: float) -> None:
         """Touchdown from the estimates: the first state at or below the pad; the impact
         is taken from the last state above it (the one the vehicle hit the deck with)."""
@@ -268,6 +271,9 @@ class Companion:
         if (height <= 0.0 or on_ground) and self.touchdown is None:
             self.touchdown = self._touchdown_from(self.last_sample or sample)
         self.last_sample = sample
+        self.recent_samples.append(sample)
+        while now_s - self.recent_samples[0]["t"] > self.CONTACT_WINDOW_S:
+            self.recent_samples.popleft()
         self.last_height_m = height
 
     def _touchdown_from(self, s: dict[str, float]) -> Touchdown:
@@ -283,10 +289,14 @@ class Companion:
     GATES = ("heartbeat", "ship_heartbeat", "ship_position", "origin", "LOCAL_POSITION_NED", "ATTITUDE", "HIGHRES_IMU")
 
     RATE_WINDOW_S = 2.0
+    MIN_RATE_FRACTION = 0.6
 
     def stream_rate_hz(self, name: str, now_s: float) -> float:
-        """Arrival rate of a stream over the last RATE_WINDOW_S of vehicle time."""
-        return sum(1 for t in self.arrivals[name] if now_s - t <= self.RATE_WINDOW_S) / self.RATE_WINDOW_S
+        """Arrival rate of a stream over the last RATE_WINDOW_S of vehicle time (or since
+        its first message, if that is later; 0 until it has two)."""
+        times = [t for t in self.arrivals[name] if now_s - t <= self.RATE_WINDOW_S]
+        span = now_s - times[0] if times else 0.0
+        return (len(times) - 1) / span if len(times) >= 2 and span > 0 else 0.0
 
     def missing_gates(self, now_s: float) -> list[str]:
         fresh = 2.0  # a gate counts if its message came within the last 2 s of vehicle time
@@ -295,8 +305,11 @@ class Companion:
             for g in self.GATES
             if not (now_s - self.seen.get(g, -math.inf) <= fresh or g == "origin" and g in self.seen)
         ]
-        for name, hz in STREAMS_HZ.items():  # the requested rates must be arriving (half will do)
-            if self.stream_rate_hz(name, now_s) < 0.5 * hz:
+        # The requested rates must be arriving: an autopilot streams its defaults (the SITL 10 Hz,
+        # ArduPilot's SRx_ a few Hz) until it takes the request, which can be lost, and a
+        # guidance law fed 10 Hz state lands worse. 60 % allows for a lossy link.
+        for name, hz in STREAMS_HZ.items():
+            if self.stream_rate_hz(name, now_s) < self.MIN_RATE_FRACTION * hz:
                 missing.append(f"{name} at {hz:g} Hz")
         return missing
 
@@ -331,8 +344,10 @@ class Companion:
             and self.last_height_m < 0.5
             and (not self.armed or self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND)
         ):
-            # the autopilot saw the contact first (landed state, or a crash disarm): a touchdown, not a mode loss
-            self.touchdown = self._touchdown_from(self.last_sample)
+            # The autopilot saw the contact first (landed state, or a crash disarm): a touchdown,
+            # not a mode loss. The latest sample may already be on the deck (moving with it),
+            # so the impact is the hardest of the last CONTACT_WINDOW_S.
+            self.touchdown = self._touchdown_from(max(self.recent_samples, key=lambda x: x["v_rel_z"]))
         if phase == Phase.LANDING and self.touchdown is not None:
             self._touchdown(now)
             return

@@ -123,6 +123,49 @@ class PidAbs:
         return np.clip(out, -ACCEL_LIMIT_NED_M_S2, ACCEL_LIMIT_NED_M_S2)
 
 
+@dataclass
+class HoverHold:
+    """Hold a point that moves with the pad (the approach: ``approach_height_m`` over
+    it), relative to it as PID_rel flies. Horizontally a PD on the position and velocity
+    relative to it (PID_rel's gains) with a slow integral; vertically a position loop
+    gives a climb rate relative to the pad (at most ``max_climb_m_s``) that a PI loop on
+    the relative vertical velocity tracks. The integrals take out a steady push (wind):
+    without them the approach drifted down into the deck under 0.5 m/s^2 gusts in the
+    fault matrix."""
+
+    n: int
+    kp_xy_1_s2: float = 1.0
+    kd_xy_1_s: float = 1.6
+    ki_xy_1_s3: float = 0.2
+    kp_z_1_s: float = 0.3
+    max_climb_m_s: float = 1.5
+    kp_vz_1_s: float = 3.0
+    ki_vz_1_s2: float = 0.3
+    name: str = "hover-hold"
+
+    def __post_init__(self) -> None:
+        self._integral = np.zeros((self.n, 3))
+
+    def reset(self, index: np.ndarray | slice) -> None:
+        self._integral[index] = 0.0
+
+    def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
+        """``k.pad_*`` is the point to hold (the caller shifts the pad up)."""
+        err = k.pad_pos_ned_m - k.vehicle_pos_ned_m
+        err_vel = k.pad_vel_ned_m_s - k.vehicle_vel_ned_m_s
+        vz_cmd = np.clip(self.kp_z_1_s * err[:, D], -self.max_climb_m_s, self.max_climb_m_s)
+        err_vz = vz_cmd + err_vel[:, D]  # relative: it rides the heave, as PID_rel does
+        ki = np.array([self.ki_xy_1_s3, self.ki_xy_1_s3, self.ki_vz_1_s2])
+        limit = ACCEL_LIMIT_NED_M_S2 / np.maximum(ki, 1e-9)  # no wind-up beyond what the output can use
+        self._integral[:, :D] += err[:, :D] * dt_s
+        self._integral[:, D] += err_vz * dt_s
+        self._integral = np.clip(self._integral, -limit, limit)
+        out = ki * self._integral
+        out[:, :D] += self.kp_xy_1_s2 * err[:, :D] + self.kd_xy_1_s * err_vel[:, :D]
+        out[:, D] += self.kp_vz_1_s * err_vz
+        return np.clip(out, -ACCEL_LIMIT_NED_M_S2, ACCEL_LIMIT_NED_M_S2)
+
+
 class PpoGuidance:
     """A trained policy as a guidance law (memoryless: ``reset`` does nothing)."""
 

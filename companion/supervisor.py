@@ -26,6 +26,8 @@ Watchdogs, checked every guidance tick (vehicle time):
 - non-finite observation or action: **abort** at once.
 - outside the geofence (``fence_radius_m`` from the pad, ``fence_height_m`` above it) or
   longer than ``time_limit_s`` in the landing phase: **abort**.
+- in the approach, more than ``approach_max_drop_m`` (6 m) below its height, or not settled
+  within ``approach_time_limit_s``: **abort** (it drifted; the landing never began).
 - the pilot or the autopilot leaves GUIDED (or disarms) while we command: **stop
   commanding at once** and report (``mode_lost``), never fight the pilot.
 """
@@ -67,6 +69,10 @@ class Limits:
     fence_radius_m: float = 8.0
     fence_height_m: float = 30.0
     time_limit_s: float = 60.0
+    # The approach holds approach_height_m over the pad; more than this below it, or
+    # unsettled this long, it has failed (a drift must not reach the deck before the landing starts).
+    approach_max_drop_m: float = 6.0
+    approach_time_limit_s: float = 60.0
 
 
 @dataclass
@@ -78,11 +84,13 @@ class Check:
 class Supervisor:
     """Holds the phase and the stale timers; ``check`` returns the verdict of one tick."""
 
-    def __init__(self, limits: Limits | None = None):
+    def __init__(self, limits: Limits | None = None, approach_height_m: float = 10.0):
         self.limits = limits or Limits()
+        self.approach_floor_m = approach_height_m - self.limits.approach_max_drop_m
         self.phase = Phase.GATES
         self.stale_since_s: float | None = None
         self.landing_since_s: float | None = None
+        self.approach_since_s: float | None = None
         self.events: dict[str, int] = {
             "hold": 0,
             "abort": 0,
@@ -92,12 +100,15 @@ class Supervisor:
             "non_finite": 0,
             "geofence": 0,
             "time_limit": 0,
+            "approach": 0,
         }
 
     def enter(self, phase: Phase, now_s: float) -> None:
         self.phase = phase
         if phase == Phase.LANDING:
             self.landing_since_s = now_s
+        if phase == Phase.APPROACH:
+            self.approach_since_s = now_s
 
     def stale_limits(self, rel_pos_ned_m=None) -> tuple[float, float]:
         """The vehicle's and the beacon's stale limits at this height over the pad
@@ -147,6 +158,18 @@ class Supervisor:
                 self.events["geofence"] += 1
                 self.events["abort"] += 1
                 return Check(Verdict.ABORT, f"geofence: {horizontal:.1f} m off, {height:.1f} m up")
+        if self.phase == Phase.APPROACH:
+            if rel_pos_ned_m is not None and -rel_pos_ned_m[2] < self.approach_floor_m:
+                self.events["approach"] += 1
+                self.events["abort"] += 1
+                return Check(
+                    Verdict.ABORT,
+                    f"approach {-rel_pos_ned_m[2]:.1f} m over the pad, below its {self.approach_floor_m:g} m floor",
+                )
+            if self.approach_since_s is not None and now_s - self.approach_since_s > lim.approach_time_limit_s:
+                self.events["approach"] += 1
+                self.events["abort"] += 1
+                return Check(Verdict.ABORT, f"approach not settled in {lim.approach_time_limit_s:.0f} s")
         if self.phase == Phase.LANDING and self.landing_since_s is not None:
             if now_s - self.landing_since_s > lim.time_limit_s:
                 self.events["time_limit"] += 1

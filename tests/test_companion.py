@@ -196,13 +196,16 @@ def test_gates_then_landing_with_setpoints():
     assert "Companion: gates passed" in out.texts
 
 
-def test_gates_verify_stream_rates():
+@pytest.mark.parametrize("every", [4, 2])
+def test_gates_verify_stream_rates(every):
+    """Vehicle state at 5 Hz, or at the 10 Hz an autopilot streams before it takes the
+    request: the 20 Hz streams are not honoured, the gates hold."""
     comp, out = make(gate_timeout_s=3.0)
     world = World(comp)
     world.start()
-    for _ in range(80):  # vehicle state at 5 Hz only: the 20 Hz streams are not honoured
+    for _ in range(80):
         world.step(0.05)
-        if round(world.t * 20) % 4:
+        if round(world.t * 20) % every:
             comp.arrivals["LOCAL_POSITION_NED"].pop()
     assert comp.outcome == "aborted" and "LOCAL_POSITION_NED at 20 Hz" in comp.reason
 
@@ -290,7 +293,7 @@ def test_touchdown_ends_with_summary_and_disarm():
     comp, out = make(approach_height_m=1.0)
     world = World(comp, veh_pos=(0.0, 0.0, -1.0))
     world.start()
-    world.run(2.0)
+    world.run(3.0)
     assert comp.supervisor.phase == Phase.LANDING
     for _ in range(120):  # descend onto the pad at 0.3 m/s
         world.veh[1] = np.array([0.0, 0.0, 0.3])
@@ -347,7 +350,7 @@ def test_hold_is_a_velocity_target_that_stops_or_climbs_away_from_the_deck():
     assert vel == pytest.approx([0.4, -0.2, 0.0], abs=0.011)
     # near the deck, with the vehicle's state stale too: still a climb, at 1 m/s plus the
     # deck's rise at its last fix
-    comp2, out2 = make()
+    comp2, out2 = make(approach_height_m=1.5)
     world2 = World(comp2, veh_pos=(0.0, 0.0, -1.5))
     world2.start()
     world2.pad[1] = np.array([0.0, 0.0, -0.4])  # deck rising at its last fix
@@ -463,3 +466,64 @@ def test_ship_prediction_stops_extrapolating_the_acceleration():
     far = ship.state(4.5)
     assert far.vel_ned_m_s[2] == pytest.approx(3.0 + 2.0 * 0.3, abs=0.05)  # not 3 + 2 * 3
     assert np.all(far.acc_ned_m_s2 == 0)
+
+
+def test_approach_floor_and_time_limit_abort():
+    from companion.supervisor import Limits, Supervisor
+
+    sup = Supervisor(Limits())
+    sup.enter(Phase.APPROACH, 0.0)
+    assert sup.check(1.0, 0.1, 0.1, True, np.array([0.0, 0.0, -6.0])).verdict == Verdict.OK
+    low = sup.check(1.1, 0.1, 0.1, True, np.array([0.0, 0.0, -3.5]))
+    assert low.verdict == Verdict.ABORT and "floor" in low.reason
+    assert sup.check(1.2, 0.1, 0.1, True, np.array([0.0, 0.0, -10.0])).verdict == Verdict.OK
+    late = sup.check(61.0, 0.1, 0.1, True, np.array([0.0, 0.0, -10.0]))
+    assert late.verdict == Verdict.ABORT and "not settled" in late.reason
+    assert sup.events["approach"] == 2
+    sup.enter(Phase.LANDING, 62.0)  # the floor is the approach's: the landing goes lower
+    assert sup.check(63.0, 0.1, 0.1, True, np.array([0.0, 0.0, -1.0])).verdict == Verdict.OK
+
+
+@pytest.mark.parametrize("push_d_m_s2", [0.4, -0.4])
+def test_approach_hold_keeps_its_height_against_a_steady_push(push_d_m_s2):
+    """The approach law holds the point over the pad with a steady push (wind) on the
+    vehicle; PID_rel with its descent set to zero (the old approach law) drifts away."""
+    from companion.guidance import HoverHold, Kinematics
+    from sitl.vehicle import VehicleBatch
+
+    def fly(law) -> float:
+        v = VehicleBatch(1, 4, 0.1)
+        v.set_state(np.array([0]), np.array([[0.0, 0.0, -10.0]]), np.zeros((1, 3)), np.zeros((1, 3)))
+        zero = np.zeros((1, 3))
+        target = np.array([[0.0, 0.0, -10.0]])
+        for _ in range(600):
+            k = Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, target, zero, zero)
+            v.step(law.accel(k, 0.1) + np.array([[0.1, -0.1, push_d_m_s2]]))
+        return float(np.abs(v.pos_ned_m - target).max())
+
+    assert fly(HoverHold(1)) < 0.3
+    assert fly(PidRel(1, descent_max_m_s=0.0)) > 5.0
+
+
+def test_crash_disarm_after_the_vehicle_settled_on_the_deck_keeps_the_impact():
+    """A hard contact the autopilot reports first (crash disarm), after one sample that
+    already shows the vehicle glued to the deck just above the pad estimate: the
+    touchdown's impact is the descent's, not the glued sample's zero."""
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+    world.run(3.0)
+    assert comp.supervisor.phase == Phase.LANDING
+    world.veh[1] = np.array([0.0, 0.0, 1.2])
+    while -world.veh[0][2] > 0.08:  # hit the deck at 1.2 m/s
+        world.veh[0] = world.veh[0] + world.veh[1] * 0.05
+        world.step()
+    world.veh[0], world.veh[1] = np.array([0.0, 0.0, -0.01]), np.zeros(3)  # glued, 1 cm up
+    world.step()
+    world.armed = False
+    for _ in range(10):
+        world.step()
+        if comp.outcome:
+            break
+    s = comp.summary()
+    assert s["outcome"] == "crashed" and s["v_rel_z"] == pytest.approx(1.2, abs=0.05)

@@ -204,3 +204,61 @@ def test_beacon_pad_observation_is_what_the_companion_estimates():
     assert exact.obs[0, PAD_ACC_D] != pytest.approx(core.obs[0, PAD_ACC_D], abs=1e-4)
     with pytest.raises(ValueError, match="pad_observation"):
         EnvConfig(pad_observation="true")
+
+
+def _flown(cfg: EnvConfig, actions: np.ndarray, seed: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Observations and vehicle positions of one episode flown with ``actions``, step by step."""
+    core = LandingCore(1, cfg, seeds=[seed])
+    core.reset_envs(np.array([0]))
+    obs, pos = [core.obs[0].copy()], [core.vehicle.pos_ned_m[0].copy()]
+    for a in actions:
+        core.step(a[None])
+        obs.append(core.obs[0].copy())
+        pos.append(core.vehicle.pos_ned_m[0].copy())
+    return np.array(obs), np.array(pos)
+
+
+LINK_ACTIONS = np.random.default_rng(1).uniform(-1, 1, (30, 3))
+
+
+def test_observation_delay_of_one_step_shows_the_previous_step():
+    clean_obs, clean_pos = _flown(EnvConfig(ship="paper", observation="deck12-v1"), LINK_ACTIONS)
+    late = EnvConfig(ship="paper", observation="deck12-v1", obs_delay_s=(0.1, 0.1))
+    late_obs, late_pos = _flown(late, LINK_ACTIONS)
+    np.testing.assert_allclose(late_pos, clean_pos)  # the same episode, flown the same
+    np.testing.assert_allclose(late_obs[1:], clean_obs[:-1], rtol=1e-6, atol=1e-6)
+    half = EnvConfig(ship="paper", observation="deck12-v1", obs_delay_s=(0.05, 0.05))
+    half_obs, _ = _flown(half, LINK_ACTIONS)
+    np.testing.assert_allclose(half_obs[1:], (clean_obs[1:] + clean_obs[:-1]) / 2, rtol=1e-5, atol=1e-5)
+
+
+def test_action_delay_of_one_step_flies_the_previous_command():
+    shifted = np.vstack([np.zeros((1, 3)), LINK_ACTIONS[:-1]])
+    _, clean_pos = _flown(EnvConfig(ship="paper"), shifted)
+    _, late_pos = _flown(EnvConfig(ship="paper", action_delay_s=(0.1, 0.1)), LINK_ACTIONS)
+    np.testing.assert_allclose(late_pos, clean_pos, atol=1e-9)
+    _, unshifted = _flown(EnvConfig(ship="paper"), LINK_ACTIONS)
+    assert not np.allclose(late_pos, unshifted)
+
+
+def test_lost_commands_keep_the_previous_one():
+    _, idle_pos = _flown(EnvConfig(ship="paper"), np.zeros_like(LINK_ACTIONS))
+    _, lost_pos = _flown(EnvConfig(ship="paper", action_loss=(1.0, 1.0)), LINK_ACTIONS)
+    np.testing.assert_allclose(lost_pos, idle_pos, atol=1e-9)  # every command lost: it flies the initial zero
+    some = EnvConfig(ship="paper", action_loss=(0.3, 0.3))
+    _, some_pos = _flown(some, LINK_ACTIONS)
+    _, again = _flown(some, LINK_ACTIONS)
+    np.testing.assert_allclose(some_pos, again)  # the losses are seeded
+    assert not np.allclose(some_pos, idle_pos) and not np.allclose(
+        some_pos, _flown(EnvConfig(ship="paper"), LINK_ACTIONS)[1]
+    )
+
+
+def test_link_ranges_are_checked():
+    with pytest.raises(ValueError, match="obs_delay_s"):
+        EnvConfig(obs_delay_s=(0.1, 0.05))
+    with pytest.raises(ValueError, match="action_delay_s"):
+        EnvConfig(action_delay_s=(0.0, 0.5))
+    with pytest.raises(ValueError, match="action_loss"):
+        EnvConfig(action_loss=(-0.1, 0.2))
+    assert env_config({"obs_delay_s": [0.0, 0.1]}).obs_delay_s == (0.0, 0.1)

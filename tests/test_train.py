@@ -112,6 +112,12 @@ def test_config_errors_name_the_key_and_file(tmp_path, capsys):
     bad.write_text(yaml.safe_dump({**TINY, "run": {"stages": [{"timesteps": 5, "reward": {"k_bad": 1}}]}}))
     assert train.main(["--config", str(bad)]) == 2
     assert "k_bad" in capsys.readouterr().err
+    bad.write_text(yaml.safe_dump({**TINY, "run": {"stages": [{"timesteps": 5, "env": {"ship": "paper"}}]}}))
+    assert train.main(["--config", str(bad)]) == 2
+    assert "ship cannot change in a stage" in capsys.readouterr().err
+    bad.write_text(yaml.safe_dump({**TINY, "run": {"stages": [{"timesteps": 5, "env": {"gust_m_s2": [1, 0]}}]}}))
+    assert train.main(["--config", str(bad)]) == 2
+    assert "gust_m_s2" in capsys.readouterr().err
     bad.write_text("env: [1, 2\n")
     assert train.main(["--config", str(bad)]) == 2
     assert "not valid YAML" in capsys.readouterr().err
@@ -219,3 +225,13 @@ def test_study_runs_compares_and_resumes(tmp_path):
     mtime = (out / "a_s0" / "policy.npz").stat().st_mtime
     assert study.main(["--study", str(spec), "--out", str(out)]) == 0  # resumes: nothing retrained
     assert (out / "a_s0" / "policy.npz").stat().st_mtime == mtime
+
+
+def test_a_stage_changes_the_randomisation_and_the_evaluation_is_clean():
+    cfg = train.train_config(
+        {**TINY, "run": {**TINY["run"], "stages": [{"timesteps": 5, "env": {"obs_delay_s": [0.0, 0.1]}}]}}
+    )
+    assert cfg.env.obs_delay_s == (0.0, 0.0)
+    staged = train.stage_env(cfg.env, cfg.run.stages[0])
+    assert staged.obs_delay_s == (0.0, 0.1) and staged.reward == cfg.env.reward and staged.ship == cfg.env.ship
+    assert staged.without_faults().obs_delay_s == (0.0, 0.0) and not staged.without_faults().disturbed

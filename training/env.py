@@ -65,7 +65,7 @@ Version history: v0, first release.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from types import MappingProxyType
 from typing import Any
 
@@ -74,6 +74,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from companion.estimator import PadAccelFilter
+from companion.guidance import Kinematics
 from companion.observation import ACTION_DIM, action_to_accel, build_observation, get_layout
 from sitl.ship import PadState, PaperShipConfig, make_ship
 from sitl.vehicle import VehicleBatch
@@ -84,6 +85,8 @@ _NO_INFO = MappingProxyType({})
 OUTCOMES = ("landed", "crashed", "out_of_bounds", "timeout", "aborted")
 METRICS = ("v_dz", "v_rel_z", "d_xy", "ttc")
 N, E, D = 0, 1, 2
+MAX_DELAY_STEPS = 2  # the longest observation or command delay, in guidance steps
+GUST_TAU_S = 2.0  # correlation time of the gusts (as the SITL's SIM_WIND_SPD)
 
 
 def beacon_velocity(vel_ned_m_s: np.ndarray) -> np.ndarray:
@@ -124,6 +127,21 @@ class EnvConfig:
     steps) and the pad acceleration as the companion estimates it from those velocities
     (``companion.estimator.PadAccelFilter``, as ``ShipEstimator`` runs it, fed at the
     guidance rate). ``exact``: the model's exact values (what the policy can never have in flight)."""
+    obs_delay_s: tuple[float, float] = (0.0, 0.0)
+    """Domain randomisation: per-episode age of everything the policy sees (link latency
+    and stream phase), U(lo, hi) s, at most ``MAX_DELAY_STEPS`` steps; the vehicle and pad
+    states are interpolated between the last guidance steps."""
+    action_delay_s: tuple[float, float] = (0.0, 0.0)
+    """Domain randomisation: per-episode transport delay of the command, U(lo, hi) s, at
+    most ``MAX_DELAY_STEPS`` steps; over each step the vehicle flies the average of the
+    command history shifted by it."""
+    action_loss: tuple[float, float] = (0.0, 0.0)
+    """Domain randomisation: per-episode probability, U(lo, hi), that a step's command is
+    lost on the link; the vehicle keeps flying the previous one."""
+    gust_m_s2: tuple[float, float] = (0.0, 0.0)
+    """Domain randomisation: per-episode strength of wind gusts, U(lo, hi) m/s^2 of
+    standard deviation, as the SITL's ``--wind``: a first-order Gauss-Markov acceleration
+    (``GUST_TAU_S``) per axis added to the vehicle model's input."""
 
     def __post_init__(self) -> None:
         get_layout(self.observation)
@@ -133,6 +151,27 @@ class EnvConfig:
             raise ValueError("dt_s must be positive and max_episode_s at least one step")
         if self.physics_substeps < 1:
             raise ValueError(f"physics_substeps must be >= 1, got {self.physics_substeps}")
+        top = MAX_DELAY_STEPS * self.dt_s
+        limits = (("obs_delay_s", top), ("action_delay_s", top), ("action_loss", 1.0), ("gust_m_s2", 5.0))
+        for name, top_value in limits:
+            lo, hi = getattr(self, name)
+            if not (0.0 <= lo <= hi <= top_value):
+                raise ValueError(f"{name} must be a range 0 <= lo <= hi <= {top_value:g}, got {(lo, hi)}")
+
+    @property
+    def link_randomised(self) -> bool:
+        """Whether any link fault (delay, loss) is configured."""
+        return any(hi > 0 for _, hi in (self.obs_delay_s, self.action_delay_s, self.action_loss))
+
+    def without_faults(self) -> EnvConfig:
+        """The same episodes with no link faults and no gusts (how a policy trained with
+        them is evaluated: vsqp-eval's scenarios are clean)."""
+        return replace(self, obs_delay_s=(0.0, 0.0), action_delay_s=(0.0, 0.0), action_loss=(0.0, 0.0), gust_m_s2=(0.0, 0.0))
+
+    @property
+    def disturbed(self) -> bool:
+        """Whether any link fault or gust is configured; without one, none is drawn."""
+        return self.link_randomised or self.gust_m_s2[1] > 0
 
     @property
     def max_steps(self) -> int:
@@ -169,6 +208,16 @@ class LandingCore:
         self.lag_alpha = np.ones(self.n)  # first-order lag factor dt / (tau + dt); 1 = no lag
         self.command = np.zeros((self.n, 3))  # the lagged command
         self.obs = np.zeros((self.n, self.layout.size), dtype=np.float32)
+        # Link faults (cfg.link_randomised): histories, newest first, and per-slot weights over them.
+        hist = MAX_DELAY_STEPS + 1
+        self.seen_hist = np.zeros((hist, 6, self.n, 3))  # vehicle pos, vel, acc; pad seen pos, vel, acc
+        self.cmd_hist = np.zeros((hist, self.n, 3))  # commands as sent
+        self.obs_weights = np.zeros((hist, self.n))
+        self.cmd_weights = np.zeros((hist, self.n))
+        self.obs_weights[0] = self.cmd_weights[0] = 1.0
+        self.loss_p = np.zeros(self.n)
+        self.gust_std = np.zeros(self.n)
+        self.gust = np.zeros((self.n, 3))
         # Pad kinematics at the slots' current times (for guidance laws and logging).
         self.pad = PadState(np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros((self.n, 3)))
         # The pad as the companion sees it (pad_observation: beacon): quantised velocity, estimated acceleration.
@@ -197,7 +246,9 @@ class LandingCore:
         # One draw per episode: the ship's uniforms, 9 for the vehicle's start, 2 for the
         # model perturbations (drawn whether used or not, so seeds mean the same motion).
         n_ship = self.ship.n_uniforms
-        draws = np.array([self.rngs[i].random(n_ship + 11) for i in index])
+        # 4 more for link faults and gusts, drawn only when configured (older configs keep their episodes)
+        n_link = 4 if cfg.disturbed else 0
+        draws = np.array([self.rngs[i].random(n_ship + 11 + n_link) for i in index])
         pad = self.ship.reset(index, draws[:, :n_ship] if ship_uniforms is None else ship_uniforms)
         for mine, new in zip(self.pad, pad, strict=True):
             mine[index] = new
@@ -206,6 +257,14 @@ class LandingCore:
         tau = cfg.model_lag_max_s * draws[:, n_ship + 10]
         self.lag_alpha[index] = cfg.dt_s / (tau + cfg.dt_s)
         self.command[index] = 0.0
+        if n_link:
+            link = draws[:, n_ship + 11 :]
+            self.obs_weights[:, index] = _delay_weights(_uniform(cfg.obs_delay_s, link[:, 0]) / cfg.dt_s)
+            self.cmd_weights[:, index] = _delay_weights(_uniform(cfg.action_delay_s, link[:, 1]) / cfg.dt_s)
+            self.loss_p[index] = _uniform(cfg.action_loss, link[:, 2])
+            self.gust_std[index] = _uniform(cfg.gust_m_s2, link[:, 3])
+            self.cmd_hist[:, index] = 0.0
+            self.gust[index] = 0.0
         start = np.array([0.0, 0.0, -cfg.start_height_m])
         pos = pad.pos_ned_m + start + cfg.start_pos_spread_m * u[:, 0:3]
         vel = cfg.start_vel_spread_m_s * u[:, 3:6]
@@ -217,10 +276,41 @@ class LandingCore:
         self.dist[:, index] = distances(pos - pad.pos_ned_m, vel - pad.vel_ned_m_s)
         self.pad_vel_seen[index] = beacon_velocity(pad.vel_ned_m_s)
         self.pad_acc_filter.reset(index, self.pad_vel_seen[index])
-        seen = self.pad_seen()
-        self.obs[index] = build_observation(
-            self.layout, pos, vel, acc, seen.pos_ned_m[index], seen.vel_ned_m_s[index], seen.acc_ned_m_s2[index]
-        )
+        if n_link:
+            pad_now = self.pad_seen()
+            self.seen_hist[:, :, index] = np.stack([pos, vel, acc, *(x[index] for x in pad_now)])[None]
+        seen = self.seen()
+        self.obs[index] = build_observation(self.layout, *(x[index] for x in seen))
+
+    def seen(self) -> Kinematics:
+        """What the policy sees this step: the vehicle and the pad as observed
+        (``pad_observation``), as old as each slot's observation delay."""
+        if not self.cfg.link_randomised:
+            v = self.vehicle
+            return Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen())
+        return Kinematics(*np.einsum("hn,hknc->knc", self.obs_weights, self.seen_hist))
+
+    def _push_seen(self) -> None:
+        v = self.vehicle
+        self.seen_hist[1:] = self.seen_hist[:-1]
+        self.seen_hist[0] = np.stack([v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen()])
+
+    def _gusts(self) -> np.ndarray:
+        """This step's gust (first-order Gauss-Markov, the SITL's model), per slot."""
+        dt, tau = self.cfg.dt_s, GUST_TAU_S
+        noise = np.array([rng.standard_normal(3) for rng in self.rngs])
+        self.gust += -self.gust * dt / tau + self.gust_std[:, None] * np.sqrt(2 * dt / tau) * noise
+        return self.gust
+
+    def _link_command(self, accel_des: np.ndarray) -> np.ndarray:
+        """The command the vehicle flies this step: lost ones replaced by the previous,
+        then shifted by the slot's delay (averaged over the step)."""
+        self.cmd_hist[1:] = self.cmd_hist[:-1]
+        self.cmd_hist[0] = accel_des
+        if self.cfg.action_loss[1] > 0:
+            lost = np.array([rng.random() for rng in self.rngs]) < self.loss_p
+            self.cmd_hist[0, lost] = self.cmd_hist[1, lost]
+        return np.einsum("hn,hnc->nc", self.cmd_weights, self.cmd_hist)
 
     def pad_seen(self) -> PadState:
         """The pad as the policy observes it (``pad_observation``)."""
@@ -238,10 +328,15 @@ class LandingCore:
         """Advance every slot by one guidance step; returns the per-slot step result."""
         cfg = self.cfg
         accel_des = action_to_accel(np.reshape(action, (self.n, ACTION_DIM)))
+        if cfg.link_randomised:
+            accel_des = self._link_command(accel_des)
         if cfg.model_lag_max_s > 0:
             self.command += self.lag_alpha[:, None] * (accel_des - self.command)
             accel_des = self.command
         gain = self.gain if cfg.model_gain_spread > 0 else None
+        if cfg.gust_m_s2[1] > 0:
+            accel_des = accel_des * self.gain[:, None] + self._gusts()
+            gain = None
         for _ in range(cfg.physics_substeps):
             self.vehicle.step(accel_des, input_gain=gain)
         pad = self.pad = self.ship.advance(cfg.dt_s)
@@ -249,7 +344,7 @@ class LandingCore:
             self._beacon_update()
         self.t_s += cfg.dt_s
         self.steps += 1
-        v_pos, v_vel, v_acc = self.vehicle.pos_ned_m, self.vehicle.vel_ned_m_s, self.vehicle.accel_ned_m_s2
+        v_pos, v_vel = self.vehicle.pos_ned_m, self.vehicle.vel_ned_m_s
         rel_pos = v_pos - pad.pos_ned_m
         rel_vel = v_vel - pad.vel_ned_m_s
         dist = distances(rel_pos, rel_vel)
@@ -281,10 +376,9 @@ class LandingCore:
         )
         self.returns += reward
         self.dist = dist
-        seen = self.pad_seen()
-        build_observation(
-            self.layout, v_pos, v_vel, v_acc, seen.pos_ned_m, seen.vel_ned_m_s, seen.acc_ned_m_s2, out=self.obs
-        )
+        if cfg.link_randomised:
+            self._push_seen()
+        build_observation(self.layout, *self.seen(), out=self.obs)
         return {
             "reward": reward,
             "terminated": terminated,
@@ -322,6 +416,24 @@ class LandingCore:
             {"outcome": o, "v_dz": vdz, "v_rel_z": vrz, "d_xy": dxy, "ttc": ttc, "episode": {"r": r, "l": n, "t": tt}}
             for o, vdz, vrz, dxy, ttc, r, n, tt in rows
         ]
+
+
+def _uniform(bounds: tuple[float, float], u: np.ndarray) -> np.ndarray:
+    lo, hi = bounds
+    return lo + (hi - lo) * u
+
+
+def _delay_weights(delay_steps: np.ndarray) -> np.ndarray:
+    """Weights ``(MAX_DELAY_STEPS + 1, n)`` over a newest-first history that give its
+    value ``delay_steps`` steps back, linearly interpolated."""
+    delay = np.clip(delay_steps, 0.0, MAX_DELAY_STEPS)
+    k = np.minimum(np.floor(delay).astype(np.intp), MAX_DELAY_STEPS - 1)
+    f = delay - k
+    w = np.zeros((MAX_DELAY_STEPS + 1, delay.size))
+    cols = np.arange(delay.size)
+    w[k, cols] = 1.0 - f
+    w[k + 1, cols] += f
+    return w
 
 
 def _spaces(cfg: EnvConfig) -> tuple[gym.spaces.Box, gym.spaces.Box]:

@@ -73,8 +73,7 @@ def run_episodes(
 
 def _kinematics(core: LandingCore) -> Kinematics:
     """What a guidance law sees: the vehicle, and the pad as the policy observes it."""
-    v = core.vehicle
-    return Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *core.pad_seen())
+    return core.seen()
 
 
 def _record(traj: dict[str, list[np.ndarray]], core: LandingCore, active: np.ndarray) -> None:

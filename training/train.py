@@ -74,10 +74,27 @@ class PPOConfig:
 @dataclass(frozen=True)
 class Stage:
     """A curriculum stage: train ``timesteps`` more steps with these reward settings
-    (keys of RewardConfig) replacing the env's reward; stages run in order."""
+    (keys of RewardConfig) replacing the env's reward, and these domain-randomisation
+    settings (``STAGE_ENV_KEYS`` of EnvConfig) replacing the env's; stages run in order."""
 
     timesteps: int
     reward: dict[str, Any] = field(default_factory=dict)
+    env: dict[str, Any] = field(default_factory=dict)
+
+
+# What a stage may change in the env: randomisation ranges, not the episode's shape.
+STAGE_ENV_KEYS = frozenset(
+    {"model_gain_spread", "model_lag_max_s", "obs_delay_s", "action_delay_s", "action_loss", "gust_m_s2"}
+)
+
+
+def stage_env(base: EnvConfig, stage: Stage) -> EnvConfig:
+    """The env of a stage: ``base`` with the stage's reward and randomisation settings."""
+    unknown = set(stage.env) - STAGE_ENV_KEYS
+    if unknown:
+        raise ConfigError(f"stage env: {', '.join(sorted(unknown))} cannot change in a stage (only {', '.join(sorted(STAGE_ENV_KEYS))})")
+    reward = replace(base.reward, **stage.reward)
+    return env_config(base, **stage.env, reward=asdict(reward))
 
 
 @dataclass(frozen=True)
@@ -124,7 +141,8 @@ def train_config(data: dict[str, Any] | None, name: str = "<config>") -> TrainCo
             for stage in blocks[key].stages:
                 try:
                     RewardConfig(**{**asdict(env.reward), **dict(stage.reward)})  # unknown keys fail here
-                except (TypeError, ValueError) as exc:
+                    stage_env(env, stage)
+                except (TypeError, ValueError, ConfigError) as exc:
                     raise ConfigError(f"{name}: run: stages: {exc}") from None
     return TrainConfig(env=env, **blocks)
 
@@ -191,9 +209,8 @@ def evaluate_policy_file(policy_path: Path, cfg: TrainConfig) -> list[dict[str, 
 
     out = []
     for scenario in cfg.run.eval_scenarios:
-        infos, _ = run_episodes(
-            f"ppo:{policy_path}", scenario_config(scenario, cfg.env), cfg.run.eval_episodes, cfg.run.eval_seed
-        )
+        env = scenario_config(scenario, cfg.env.without_faults())
+        infos, _ = run_episodes(f"ppo:{policy_path}", env, cfg.run.eval_episodes, cfg.run.eval_seed)
         out.append(summarise(infos, guidance=f"ppo:{policy_path}", scenario=scenario, seed=cfg.run.eval_seed))
     return out
 
@@ -274,9 +291,8 @@ def run(
         tb_log_name="ppo",
     )
     for i, stage in enumerate(cfg.run.stages):
-        reward = replace(cfg.env.reward, **stage.reward)
-        venv.core.cfg = replace(venv.core.cfg, reward=reward)
-        print(f"stage {i + 2}: {stage.timesteps:,} more steps, reward {stage.reward}", flush=True)
+        venv.core.cfg = stage_env(cfg.env, stage)
+        print(f"stage {i + 2}: {stage.timesteps:,} more steps, reward {stage.reward}, env {stage.env}", flush=True)
         model.learn(
             total_timesteps=stage.timesteps,
             callback=callbacks,
