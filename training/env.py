@@ -166,7 +166,9 @@ class EnvConfig:
     def without_faults(self) -> EnvConfig:
         """The same episodes with no link faults and no gusts (how a policy trained with
         them is evaluated: vsqp-eval's scenarios are clean)."""
-        return replace(self, obs_delay_s=(0.0, 0.0), action_delay_s=(0.0, 0.0), action_loss=(0.0, 0.0), gust_m_s2=(0.0, 0.0))
+        return replace(
+            self, obs_delay_s=(0.0, 0.0), action_delay_s=(0.0, 0.0), action_loss=(0.0, 0.0), gust_m_s2=(0.0, 0.0)
+        )
 
     @property
     def disturbed(self) -> bool:

@@ -92,7 +92,10 @@ def stage_env(base: EnvConfig, stage: Stage) -> EnvConfig:
     """The env of a stage: ``base`` with the stage's reward and randomisation settings."""
     unknown = set(stage.env) - STAGE_ENV_KEYS
     if unknown:
-        raise ConfigError(f"stage env: {', '.join(sorted(unknown))} cannot change in a stage (only {', '.join(sorted(STAGE_ENV_KEYS))})")
+        raise ConfigError(
+            f"stage env: {', '.join(sorted(unknown))} cannot change in a stage"
+            f" (only {', '.join(sorted(STAGE_ENV_KEYS))})"
+        )
     reward = replace(base.reward, **stage.reward)
     return env_config(base, **stage.env, reward=asdict(reward))
 
