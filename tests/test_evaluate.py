@@ -119,3 +119,22 @@ def test_observation_sensitivity_variants_replace_only_their_part(tmp_path):
     doc.write_text("# log\n")
     assert main(["--episodes", "2", "--variants", "filter,exact", "--doc", str(doc)]) == 0
     assert "| `exact` |" in doc.read_text() and "Reproduce: `python -m tools.obs_sensitivity" in doc.read_text()
+
+
+def test_offline_faults_cells_and_table(tmp_path):
+    from tools import offline_faults
+
+    assert offline_faults.cell_settings("clean") == {}
+    link = offline_faults.cell_settings("link:50,10")
+    assert link["obs_delay_s"] == (0.05, 0.05) and link["action_delay_s"] == (0.05, 0.05)
+    assert link["action_loss"] == pytest.approx((0.1, 0.1))
+    assert offline_faults.cell_settings("gust:0.5") == {"gust_m_s2": (0.5, 0.5)}
+    with pytest.raises(ValueError, match="unknown cell"):
+        offline_faults.cell_settings("link:50")
+    doc = tmp_path / "log.md"
+    doc.write_text("# log\n")
+    args = ["--guidance", "pid-rel", "--episodes", "6", "--cells", "clean;link:100,0", "--doc", str(doc)]
+    assert offline_faults.main(args) == 0
+    text = doc.read_text()
+    assert text.startswith("# log") and "| `link:100,0` | pid-rel |" in text and offline_faults.END in text
+    assert offline_faults.main(["--cells", "windy"]) == 2

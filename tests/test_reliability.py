@@ -140,8 +140,14 @@ def test_sigkill_mid_flight_leaves_the_logs_readable(tmp_path):
         stderr=subprocess.DEVNULL,
     )
     flight = tmp_path / "log" / "flight.tlog"
+    text_log = tmp_path / "log" / "companion.log"
+
+    def mid_flight() -> bool:
+        landing = text_log.exists() and "landing with" in text_log.read_text()
+        return landing and flight.exists() and flight.stat().st_size > 20000
+
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (flight.exists() and flight.stat().st_size > 20000):
+    while time.monotonic() < deadline and not mid_flight():
         time.sleep(0.05)  # polling a condition: the companion is mid-flight
     comp.send_signal(signal.SIGKILL)
     sitl.send_signal(signal.SIGKILL)
@@ -153,7 +159,7 @@ def test_sigkill_mid_flight_leaves_the_logs_readable(tmp_path):
         while (m := reader.recv_msg()) is not None:
             types.add(m.get_type())
         assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED" if log == flight else "LOCAL_POSITION_NED"} <= types
-    assert "landing with" in (tmp_path / "log" / "companion.log").read_text()  # line-buffered, nothing lost
+    assert "landing with" in text_log.read_text()  # line-buffered, nothing lost
 
 
 def _cli(*args):

@@ -68,6 +68,18 @@ def target_table(all_summaries: dict[str, dict]) -> list[str]:
     return rows
 
 
+def _command(run: Path) -> str:
+    """The command a training run was started with (its ``command.txt``), as markdown."""
+    try:
+        command = (run / "command.txt").read_text().strip()
+    except OSError:
+        return f"(no command.txt in {run})"
+    words = command.split()
+    if "--out" in words[:-1] and Path(words[words.index("--out") + 1]) != run:
+        return f"`{command}` (its output since renamed {run})"
+    return f"`{command}`"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--policy", type=Path, default=Path("companion/policies/default.npz"))
@@ -146,9 +158,9 @@ def main(argv: list[str] | None = None) -> int:
             "",
             f"{steps:,} env steps in {wall:.0f} s wall ({steps / wall:,.0f} steps/s) on this 2-core machine "
             f"({parts}; run directories {', '.join(str(r) for r in args.train_run)}). "
-            "Reproduce from scratch: `vsqp-train --config training/configs/default.yaml --out runs/default` "
-            "(one run, three curriculum stages, on the beacon's pad observation); the shipped file is its "
-            "`policy.npz`.",
+            "Reproduce from scratch, in order: "
+            + "; then ".join(_command(r) for r in args.train_run)
+            + ". The shipped file is the last run's `policy.npz`.",
         ]
     rows = [
         (f, json.loads(f.read_text()))

@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from companion.guidance import Kinematics  # noqa: E402
 from training.env import LandingCore, env_config  # noqa: E402
 from training.evaluate import run_episodes, scenario_config, summarise  # noqa: E402
-from vsqp_common.files import write_between  # noqa: E402
+from vsqp_common.files import write_table_between  # noqa: E402
 
 BEGIN, END = "<!-- obs-sensitivity:begin -->", "<!-- obs-sensitivity:end -->"
 
@@ -109,8 +109,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{variant:<12} {100 * success:>7.1f}% {s['v_rel_z']['mean']:>13.3f} {delta:>10}")
         rows.append(f"| `{variant}` | {100 * success:.1f} % | {s['v_rel_z']['mean']:.3f} | {delta.strip()} |")
     if args.doc:
-        command = "python -m tools.obs_sensitivity " + " ".join(argv if argv is not None else sys.argv[1:])
-        write_between(args.doc, BEGIN, END, [f"Reproduce: `{command.strip()}`", "", *rows])
+        write_table_between(
+            args.doc, BEGIN, END, "tools.obs_sensitivity", argv if argv is not None else sys.argv[1:], rows
+        )
     return 0
 
 

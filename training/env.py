@@ -40,6 +40,23 @@ The pad moves from t = 0 by the chosen ship model. The vehicle starts at the pad
 position plus U(-1, 1) m per axis and 10 m up, velocity U(-0.5, 0.5) m/s and
 acceleration U(-0.05, 0.05) m/s^2 per axis, higher model states zero.
 
+Domain randomisation (per episode, off by default)
+-------------------------------------------------
+===================  ==============================================================
+setting              what it draws
+===================  ==============================================================
+model_gain_spread    vehicle response gain U(1 - s, 1 + s)
+model_lag_max_s      extra first-order lag on the command, U(0, max) s
+obs_delay_s          age of the observation, U(lo, hi) s (interpolated between steps)
+action_delay_s       transport delay of the command, U(lo, hi) s
+action_loss          probability that a step's command is lost (the last one stays)
+gust_m_s2            gust strength (Gauss-Markov, 2 s; the SITL's ``--wind``)
+===================  ==============================================================
+
+The link and gust settings draw 4 more uniforms per episode only when one is set, so
+configs without them keep their episodes. A curriculum stage may change any of them
+(``training.train.STAGE_ENV_KEYS``).
+
 Episode end
 -----------
 =================  ===========================================================  ==========

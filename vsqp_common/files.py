@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 from pathlib import Path
 from typing import Any
 
@@ -34,3 +35,10 @@ def write_between(path: str | Path, begin: str, end: str, lines: list[str]) -> P
     head, rest = text.split(begin, 1)
     _, tail = rest.split(end, 1)
     return write_text_atomic(path, head + "\n".join([begin, *lines, end]) + tail)
+
+
+def write_table_between(path: str | Path, begin: str, end: str, module: str, argv: list[str], rows: list[str]) -> Path:
+    """A tool's markdown table between two marker lines, under the command that made it
+    (``python -m MODULE ARGV``, shell-quoted)."""
+    command = shlex.join(["python", "-m", module, *argv])
+    return write_between(path, begin, end, [f"Reproduce: `{command}`", "", *rows])

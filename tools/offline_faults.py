@@ -1,0 +1,93 @@
+"""Link faults and wind offline: success of guidance laws on the same episodes with the
+env's fault settings fixed (not drawn), side by side.
+
+Cells (``--cells``, separated by ``;``):
+
+====================  ================================================================
+``clean``             no fault
+``link:L,P``          a link of L ms each way (observation L ms old, command L ms late)
+                      and P % of commands lost
+``gust:S``            wind gusts of S m/s^2 (the SITL's ``--wind``)
+====================  ================================================================
+
+The SITL's fault matrix (``tools/fault_matrix.py``) flies the same faults through a
+relay in real MAVLink; this is the cheap offline version a training change is judged by
+first (``docs/training_log.md``).
+
+    python -m tools.offline_faults [--guidance ppo pid-rel] [--scenario paper]
+           [--episodes 200] [--cells "clean;link:50,10;link:100,0;gust:0.5"]
+           [--doc docs/training_log.md]
+
+With ``--doc`` the table goes into that markdown file between
+``<!-- offline-faults:begin -->`` and ``<!-- offline-faults:end -->``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from training.env import env_config  # noqa: E402
+from training.evaluate import run_episodes, scenario_config, summarise  # noqa: E402
+from vsqp_common.files import write_table_between  # noqa: E402
+
+BEGIN, END = "<!-- offline-faults:begin -->", "<!-- offline-faults:end -->"
+DEFAULT_CELLS = "clean;link:50,10;link:100,0;gust:0.5"
+
+
+def cell_settings(cell: str) -> dict[str, Any]:
+    """The env settings of a cell name (see the module docstring)."""
+    kind, _, arg = cell.partition(":")
+    try:
+        if kind == "clean" and not arg:
+            return {}
+        if kind == "link":
+            latency_ms, loss_pct = (float(x) for x in arg.split(","))
+            lat = latency_ms / 1000.0
+            return {"obs_delay_s": (lat, lat), "action_delay_s": (lat, lat), "action_loss": (loss_pct / 100,) * 2}
+        if kind == "gust":
+            return {"gust_m_s2": (float(arg), float(arg))}
+    except ValueError:
+        pass
+    raise ValueError(f"unknown cell {cell!r}: use clean, link:MS,PCT or gust:S")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--guidance", nargs="+", default=["ppo", "pid-rel"], help="ppo, ppo:POLICY_FILE, pid-rel...")
+    p.add_argument("--scenario", default="paper")
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cells", default=DEFAULT_CELLS, help="cells separated by ';'")
+    p.add_argument("--doc", type=Path, help="write the table into this markdown file between the markers")
+    args = p.parse_args(argv)
+    cells = args.cells.split(";")
+    try:
+        configs = [scenario_config(args.scenario, env_config(cell_settings(cell))) for cell in cells]
+    except ValueError as exc:
+        print(f"offline_faults: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.scenario}, {args.episodes} episodes, seed {args.seed}")
+    rows = ["| cell | guidance | success | mean v_rel_z | mean d_xy | mean ttc |", "|---|---|---:|---:|---:|---:|"]
+    for cell, cfg in zip(cells, configs, strict=True):
+        for law in args.guidance:
+            s = summarise(run_episodes(law, cfg, args.episodes, args.seed)[0])
+            means = {k: s[k]["mean"] for k in ("v_rel_z", "d_xy", "ttc")}
+            text = {k: "-" if v is None else f"{v:.{1 if k == 'ttc' else 3}f}" for k, v in means.items()}
+            success = f"{100 * s['success_rate']:.1f} %"
+            line = f"| `{cell}` | {law} | {success} | {text['v_rel_z']} | {text['d_xy']} | {text['ttc']} |"
+            print(line, flush=True)
+            rows.append(line)
+    if args.doc:
+        write_table_between(
+            args.doc, BEGIN, END, "tools.offline_faults", argv if argv is not None else sys.argv[1:], rows
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
