@@ -191,8 +191,8 @@ def main(argv: list[str] | None = None) -> int:
             "",
             "`agreement.json` ran the SITL at `--speedup 10`, `agreement_x50.json` at `--speedup 50`; the "
             "speed-up changes the SITL loop's result (a faster SITL stretches every wall-clock delay of the "
-            "loop). On the paper's model compare the clean-link cell of `docs/reliability.md` with (a) above; "
-            "that gap is not isolated yet.",
+            "loop). On the paper's model compare the clean-link cell of `docs/reliability.md` (20 SITL "
+            "landings at `--speedup 10`) with (a) above.",
         ]
     for study_dir in sorted(args.studies.glob("*")) if args.studies.exists() else []:
         table_md = study_dir / "table.md"
