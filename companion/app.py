@@ -120,8 +120,7 @@ class Companion:
         self.guidance_start_s: float | None = None
         self.approach_ok_since_s: float | None = None
         self.last_height_m = math.inf
-        self.last_sample: dict[str, float] | None = None
-        self.recent_samples: deque[dict[str, float]] = deque()  # the last CONTACT_WINDOW_S of them
+        self.recent_samples: deque[dict[str, float]] = deque()  # the contact samples of the last CONTACT_WINDOW_S
         self.gates_since_mono: float | None = None
         self.commanding = False
         self.status_line = ""
@@ -269,8 +268,7 @@ class Companion:
         }
         on_ground = self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
         if (height <= 0.0 or on_ground) and self.touchdown is None:
-            self.touchdown = self._touchdown_from(self.last_sample or sample)
-        self.last_sample = sample
+            self.touchdown = self._touchdown_from(self.recent_samples[-1] if self.recent_samples else sample)
         self.recent_samples.append(sample)
         while now_s - self.recent_samples[0]["t"] > self.CONTACT_WINDOW_S:
             self.recent_samples.popleft()
@@ -340,7 +338,7 @@ class Companion:
         if (
             phase == Phase.LANDING
             and self.touchdown is None
-            and self.last_sample is not None
+            and self.recent_samples
             and self.last_height_m < 0.5
             and (not self.armed or self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND)
         ):

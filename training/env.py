@@ -296,8 +296,7 @@ class LandingCore:
         self.pad_vel_seen[index] = beacon_velocity(pad.vel_ned_m_s)
         self.pad_acc_filter.reset(index, self.pad_vel_seen[index])
         if n_link:
-            pad_now = self.pad_seen()
-            self.seen_hist[:, :, index] = np.stack([pos, vel, acc, *(x[index] for x in pad_now)])[None]
+            self.seen_hist[:, :, index] = self._now()[:, index][None]
         seen = self.seen()
         self.obs[index] = build_observation(self.layout, *(x[index] for x in seen))
 
@@ -309,10 +308,14 @@ class LandingCore:
             return Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen())
         return Kinematics(*np.einsum("hn,hknc->knc", self.obs_weights, self.seen_hist))
 
-    def _push_seen(self) -> None:
+    def _now(self) -> np.ndarray:
+        """The newest entry of ``seen_hist``: vehicle p, v, a and the pad as observed, ``(6, n, 3)``."""
         v = self.vehicle
+        return np.stack([v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen()])
+
+    def _push_seen(self) -> None:
         self.seen_hist[1:] = self.seen_hist[:-1]
-        self.seen_hist[0] = np.stack([v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen()])
+        self.seen_hist[0] = self._now()
 
     def _gusts(self) -> np.ndarray:
         """This step's gust (first-order Gauss-Markov, the SITL's model), per slot."""
