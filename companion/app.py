@@ -246,6 +246,7 @@ class Companion:
             pad.pos_ned_m[None],
             pad.vel_ned_m_s[None],
             pad.acc_ned_m_s2[None],
+            self.ship.heave_history(now_s)[None],
         )
 
     CONTACT_WINDOW_S = 0.3  # samples before a contact the autopilot reported that may hold the impact

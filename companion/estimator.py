@@ -11,7 +11,8 @@ the vehicle time (seconds) at which each sample is valid. Nothing here reads a c
 - :class:`ShipEstimator`: pad position from the beacon's GLOBAL_POSITION_INT converted
   to local NED on the vehicle's EKF origin (pymap3d), velocity from the message,
   acceleration from successive velocities (:class:`PadAccelFilter`), predicted between
-  beacon messages; implausible jumps are rejected and counted.
+  beacon messages; implausible jumps are rejected and counted. It keeps the last
+  seconds of fixes for the heave history of the ``deckhist20-v1`` observation.
 - :class:`PadAccelFilter`: the pad acceleration estimated from beacon velocities, batched
   so the training environment runs the very same filter on every episode.
 """
@@ -19,10 +20,14 @@ the vehicle time (seconds) at which each sample is valid. Nothing here reads a c
 from __future__ import annotations
 
 import math
+from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pymap3d
+
+from companion.observation import HEAVE_LAGS_S
 
 GRAVITY_M_S2 = 9.80665
 
@@ -377,6 +382,7 @@ class ShipEstimator:
         self.rejected = 0
         self.acc_filter = PadAccelFilter((1, 3))
         self._off_track: list[Kinematic] = []
+        self._heave: deque[tuple[float, float]] = deque()  # (t_s, down position) of the track's fixes
 
     def set_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> bool:
         if not finite(lat_deg, lon_deg, alt_m) or abs(lat_deg) > 90 or abs(lon_deg) > 180:
@@ -412,10 +418,26 @@ class ShipEstimator:
             self._off_track = []
         if self.last is None:
             self.acc_filter.reset(slice(None), vel[None, :])
+            self._heave.clear()
         else:
             acc = self.acc_filter.update(vel[None, :], dt)[0].copy()
         self.last = Kinematic(t_s, pos, vel, acc)
+        self._heave.append((t_s, float(pos[2])))
+        while self._heave[0][0] < t_s - self.HEAVE_KEEP_S:
+            self._heave.popleft()
         return True
+
+    HEAVE_KEEP_S = max(HEAVE_LAGS_S) + 1.0  # fixes kept for the heave history
+
+    def heave_history(self, now_s: float, lags_s: Sequence[float] = HEAVE_LAGS_S) -> np.ndarray | None:
+        """The pad's down position ``lags_s`` before ``now_s`` minus its position at
+        ``now_s`` (``deckhist20-v1``): linear between fixes, the oldest fix kept before
+        them; "now" extrapolated as :meth:`state` does."""
+        now = self.state(now_s)
+        if now is None:
+            return None
+        t, d = np.array(self._heave).T
+        return np.interp(now_s - np.asarray(lags_s, float), t, d) - now.pos_ned_m[2]
 
     def _consistent_off_track(self, fix: Kinematic) -> bool:
         """Keep fixes that disagree with the track; True once REACQUIRE_FIXES of them agree

@@ -42,7 +42,9 @@ D = 2
 
 
 class Kinematics(NamedTuple):
-    """What guidance sees, each ``(N, 3)`` NED: vehicle p, v, measured a; pad p, v, a."""
+    """What guidance sees, each ``(N, 3)`` NED: vehicle p, v, measured a; pad p, v, a;
+    and, for the ``deckhist20-v1`` observation, the pad's recent heave ``(N, lags)``
+    (``companion.observation.HEAVE_LAGS_S``; None where nobody needs it)."""
 
     vehicle_pos_ned_m: np.ndarray
     vehicle_vel_ned_m_s: np.ndarray
@@ -50,6 +52,7 @@ class Kinematics(NamedTuple):
     pad_pos_ned_m: np.ndarray
     pad_vel_ned_m_s: np.ndarray
     pad_accel_ned_m_s2: np.ndarray
+    pad_heave_hist_m: np.ndarray | None = None
 
 
 class GuidanceLaw(Protocol):

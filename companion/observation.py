@@ -30,6 +30,20 @@ The paper's 9 values only give the vehicle-minus-deck vertical velocity, so a po
 cannot tell its own motion from the deck's and cannot time a touchdown on the heave
 cycle (FINDINGS.md). ``deck12`` adds what the beacon and the autopilot provide anyway.
 
+``deckhist20-v1``, 20 values: ``deck12-v1`` followed by
+
+=====  ====================  =============================================  ======
+12-19  ``pad_heave_hist_d``  pad down position ``HEAVE_LAGS_S`` ago (0.5,   m
+                             1.0, ... 4.0 s) minus its position now
+=====  ====================  =============================================  ======
+
+One deck sample gives the heave's velocity and acceleration but not its phase or
+period: whether the deck will be rising or falling in two seconds. The last four
+seconds of heave do (a deck period is 4-40 s). Positions, not velocities: the
+paper's random walk puts about 0.1 m/s of noise on each beacon velocity but only
+centimetres on its positions. The companion interpolates them from the beacon fixes
+(``ShipEstimator.heave_history``); the env from its pad at each step.
+
 Action (paper Eq. 12)
 ---------------------
 Three values in [-1, 1]: desired acceleration N, E, D, scaled by :func:`action_to_accel`
@@ -85,9 +99,12 @@ _PAPER = (
     ("accel_ned", 3, ACC_BOUND_M_S2),
 )
 _DECK = (("pad_vel_d", 1, VEL_BOUND_M_S), ("pad_acc_d", 1, ACC_BOUND_M_S2), ("vel_d", 1, VEL_BOUND_M_S))
+HEAVE_LAGS_S = tuple(0.5 * k for k in range(1, 9))  # how long ago each heave-history value is
+_HIST = (("pad_heave_hist_d", len(HEAVE_LAGS_S), POS_BOUND_M),)
 LAYOUTS: dict[str, Layout] = {
     "paper9-v1": Layout("paper9-v1", _PAPER),
     "deck12-v1": Layout("deck12-v1", _PAPER + _DECK),
+    "deckhist20-v1": Layout("deckhist20-v1", _PAPER + _DECK + _HIST),
 }
 DEFAULT_LAYOUT = "paper9-v1"
 
@@ -97,6 +114,7 @@ ACCEL = LAYOUTS["deck12-v1"].slice("accel_ned")
 PAD_VEL_D = LAYOUTS["deck12-v1"].slice("pad_vel_d")
 PAD_ACC_D = LAYOUTS["deck12-v1"].slice("pad_acc_d")
 VEL_D = LAYOUTS["deck12-v1"].slice("vel_d")
+HEAVE_HIST = LAYOUTS["deckhist20-v1"].slice("pad_heave_hist_d")
 
 
 def get_layout(name: str) -> Layout:
@@ -114,11 +132,14 @@ def build_observation(
     pad_pos_ned_m: np.ndarray,
     pad_vel_ned_m_s: np.ndarray,
     pad_accel_ned_m_s2: np.ndarray,
+    pad_heave_hist_m: np.ndarray | None = None,
     out: np.ndarray | None = None,
 ) -> np.ndarray:
     """Observation ``(N, layout.size)`` float32 from ``(N, 3)`` vehicle and pad kinematics.
 
-    ``out`` may be a preallocated ``(N, size)`` array to fill (the batched env's hot path).
+    ``pad_heave_hist_m`` ``(N, len(HEAVE_LAGS_S))``: the pad's down position at each lag
+    minus now, needed by (only) ``deckhist20-v1``. ``out`` may be a preallocated
+    ``(N, size)`` array to fill (the batched env's hot path).
     """
     lay = get_layout(layout) if isinstance(layout, str) else layout
     vp = np.atleast_2d(vehicle_pos_ned_m)
@@ -127,14 +148,18 @@ def build_observation(
         out = np.empty((n, lay.size), dtype=np.float32)
     vv = np.atleast_2d(vehicle_vel_ned_m_s)
     pv = np.atleast_2d(pad_vel_ned_m_s)
-    # paper9 is a prefix of deck12, so the shared slices serve both layouts.
+    # Each layout is a prefix of the next, so the shared slices serve them all.
     np.subtract(vp, np.atleast_2d(pad_pos_ned_m), out=out[:, REL_POS], casting="same_kind")
     np.subtract(vv, pv, out=out[:, REL_VEL], casting="same_kind")
     out[:, ACCEL] = np.atleast_2d(vehicle_accel_ned_m_s2)
-    if lay.name == "deck12-v1":
+    if lay.size >= VEL_D.stop:
         out[:, PAD_VEL_D] = pv[:, D : D + 1]
         out[:, PAD_ACC_D] = np.atleast_2d(pad_accel_ned_m_s2)[:, D : D + 1]
         out[:, VEL_D] = vv[:, D : D + 1]
+    if lay.size >= HEAVE_HIST.stop:
+        if pad_heave_hist_m is None:
+            raise ValueError(f"layout {lay.name} needs the pad's heave history")
+        out[:, HEAVE_HIST] = np.reshape(pad_heave_hist_m, (n, len(HEAVE_LAGS_S)))
     return out
 
 

@@ -418,10 +418,10 @@ class HarmonicShip:
         acc = -(h[self.AMP_W2] * s).sum(axis=0)
         if self._has_walk:
             key, step = self.walk_key[sel], self.rw_step_m[sel]
-            u = t / RW_DT_S + 1e-9
+            u = np.maximum(t, 0.0) / RW_DT_S + 1e-9  # the walk starts at t = 0 (zero before)
             j = np.floor(u).astype(np.int64)
             lo = walk_at_knot(key, step, j)
-            incr = step * walk_normals(key, j + 1)
+            incr = step * walk_normals(key, j + 1) * (t >= 0)[:, None]
             pos += lo + np.clip(u - j - 1e-9, 0.0, 1.0)[:, None] * incr
             vel += incr / RW_DT_S
         return PadState(pos, vel, acc)
@@ -749,5 +749,6 @@ class RecordedShip:
 
     def state(self, t_s: np.ndarray, index: np.ndarray | None = None) -> PadState:
         t0 = self.t0_s if index is None else self.t0_s[np.atleast_1d(index)]
-        tr = t0 + np.minimum(np.asarray(t_s, dtype=float), self.horizon_s)
+        # before an episode's start (the deck's past): no earlier than the record's first sample
+        tr = np.maximum(t0 + np.minimum(np.asarray(t_s, dtype=float), self.horizon_s), self.record.time_s[0])
         return PadState(self._pp(tr), self._dpp(tr), self._ddpp(tr))

@@ -468,6 +468,25 @@ def test_ship_prediction_stops_extrapolating_the_acceleration():
     assert np.all(far.acc_ned_m_s2 == 0)
 
 
+def test_heave_history_from_few_fixes_and_after_a_track_reset():
+    """Before 4 s of fixes exist the oldest fix stands in for the older lags; a track
+    that is replaced (reacquired) forgets the old fixes."""
+    from companion.estimator import ShipEstimator
+
+    ship = ShipEstimator()
+    assert ship.heave_history(0.0) is None
+    ship.set_origin(*ORIGIN)
+    for i in range(11):  # 1 s of a deck rising (down falling) at 0.5 m/s
+        t, d = 0.1 * i, -0.05 * i
+        ship.on_global_position(t, *pymap3d.ned2geodetic(0.0, 0.0, d, *ORIGIN), (0, 0, -0.5))
+    hist = ship.heave_history(1.0)
+    np.testing.assert_allclose(hist, [0.25] + [0.5] * 7, atol=1e-3)  # 0.5 s ago, then the first fix
+    far = (0.0, 0.0, -500.0)
+    for k in range(ship.REACQUIRE_FIXES):  # a consistent new track 500 m up: the old was wrong
+        ship.on_global_position(1.1 + 0.1 * k, *pymap3d.ned2geodetic(*far, *ORIGIN), (0, 0, 0))
+    np.testing.assert_allclose(ship.heave_history(1.1 + 0.1 * (ship.REACQUIRE_FIXES - 1)), 0.0, atol=1e-3)
+
+
 def test_approach_floor_and_time_limit_abort():
     from companion.supervisor import Limits, Supervisor
 

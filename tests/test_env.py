@@ -206,6 +206,49 @@ def test_beacon_pad_observation_is_what_the_companion_estimates():
         EnvConfig(pad_observation="true")
 
 
+@pytest.mark.parametrize("ship", ["paper", "seastate:4"])
+def test_heave_history_is_the_pads_past_as_the_companion_interpolates_it(ship):
+    """deckhist20-v1's last 8 values are the pad's down position 0.5-4 s ago minus now:
+    from the ship model's past at the start, and what ShipEstimator.heave_history gives
+    from the beacon's fixes; an observation delay ages them with the rest."""
+    import pymap3d
+
+    from companion.estimator import ShipEstimator
+    from companion.observation import HEAVE_HIST, HEAVE_LAGS_S
+
+    origin = (51.9, 3.5, 5.0)
+    core = LandingCore(1, EnvConfig(ship=ship, observation="deckhist20-v1"), seeds=[3])
+    core.reset_envs(np.array([0]))
+    est = ShipEstimator()
+    est.set_origin(*origin)
+    lags = np.array(HEAVE_LAGS_S)
+
+    def fix(t_s):
+        pad = core.ship.state(np.array([t_s]), np.array([0]))
+        lat, lon, alt = pymap3d.ned2geodetic(*pad.pos_ned_m[0], *origin)
+        assert est.on_global_position(t_s, lat, lon, alt, tuple(pad.vel_ned_m_s[0]))
+
+    for i in range(-45, 0):
+        fix(0.1 * i)
+    for i in range(30):
+        if i:
+            core.step(np.zeros((1, 3)))
+        fix(0.1 * i)
+        t = core.t_s[0]
+        truth = core.ship.state(t - lags, np.zeros(8, dtype=np.intp)).pos_ned_m[:, 2] - core.pad.pos_ned_m[0, 2]
+        np.testing.assert_allclose(core.obs[0, HEAVE_HIST], truth, atol=1e-5)
+        np.testing.assert_allclose(core.obs[0, HEAVE_HIST], est.heave_history(t), atol=1e-5)
+    assert np.ptp(core.obs[0, HEAVE_HIST]) > 0.05  # the deck moved
+    late = LandingCore(1, EnvConfig(ship=ship, observation="deckhist20-v1", obs_delay_s=(0.1, 0.1)), seeds=[3])
+    late.reset_envs(np.array([0]))
+    for _ in range(29):
+        late.step(np.zeros((1, 3)))
+    t = late.t_s[0] - 0.1
+    past = late.ship.state(np.append(t - lags, t), np.zeros(9, dtype=np.intp)).pos_ned_m[:, 2]
+    truth = past[:-1] - past[-1]
+    np.testing.assert_allclose(late.obs[0, HEAVE_HIST], truth, atol=1e-5)
+
+
 def _flown(cfg: EnvConfig, actions: np.ndarray, seed: int = 5) -> tuple[np.ndarray, np.ndarray]:
     """Observations and vehicle positions of one episode flown with ``actions``, step by step."""
     core = LandingCore(1, cfg, seeds=[seed])

@@ -3,6 +3,7 @@ import pytest
 
 from companion.observation import (
     ACCEL_LIMIT_NED_M_S2,
+    HEAVE_LAGS_S,
     LAYOUTS,
     accel_to_action,
     action_to_accel,
@@ -36,13 +37,23 @@ def test_deck_layout_appends_heave_terms():
     np.testing.assert_allclose(obs[:, lay.slice("vel_d")][:, 0], vv[:, 2], rtol=1e-6)
 
 
+def test_history_layout_appends_the_heave_history():
+    vp, vv, va, pp, pv, pa = kin()
+    hist = RNG.normal(size=(5, len(HEAVE_LAGS_S)))
+    obs = build_observation("deckhist20-v1", vp, vv, va, pp, pv, pa, hist)
+    np.testing.assert_allclose(obs[:, :12], build_observation("deck12-v1", vp, vv, va, pp, pv, pa))
+    np.testing.assert_allclose(obs[:, get_layout("deckhist20-v1").slice("pad_heave_hist_d")], hist, rtol=1e-6)
+    with pytest.raises(ValueError, match="heave history"):
+        build_observation("deckhist20-v1", vp, vv, va, pp, pv, pa)
+
+
 def test_single_state_is_a_batch_of_one():
     vp, vv, va, pp, pv, pa = (x[0] for x in kin())
     assert build_observation("paper9-v1", vp, vv, va, pp, pv, pa).shape == (1, 9)
 
 
 def test_layout_sizes_and_unknown_layout():
-    assert {k: v.size for k, v in LAYOUTS.items()} == {"paper9-v1": 9, "deck12-v1": 12}
+    assert {k: v.size for k, v in LAYOUTS.items()} == {"paper9-v1": 9, "deck12-v1": 12, "deckhist20-v1": 20}
     with pytest.raises(ValueError, match="unknown observation layout"):
         get_layout("paper10")
 

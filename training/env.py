@@ -20,6 +20,10 @@ index  value                                unit    typical range       bound
 
 ``observation: deck12-v1`` appends pad vertical velocity (m/s), pad vertical
 acceleration (m/s^2) and vehicle vertical velocity (m/s), all down-positive.
+``observation: deckhist20-v1`` appends to those the pad's down position 0.5, 1.0, ...
+4.0 s ago minus now (m); before the episode's start it comes from the ship model's
+past (a record's first sample at the earliest), as the companion has tracked the
+beacon before it starts a landing.
 
 Action (paper Eq. 12; float32 in [-1, 1]^3)
 --------------------------------------------
@@ -92,7 +96,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from companion.estimator import PadAccelFilter
 from companion.guidance import Kinematics
-from companion.observation import ACTION_DIM, action_to_accel, build_observation, get_layout
+from companion.observation import ACTION_DIM, HEAVE_HIST, HEAVE_LAGS_S, action_to_accel, build_observation, get_layout
 from sitl.ship import PadState, PaperShipConfig, make_ship
 from sitl.vehicle import VehicleBatch
 from training.rewards import POS_H, RewardConfig, distances, step_reward
@@ -242,6 +246,14 @@ class LandingCore:
         # The pad as the companion sees it (pad_observation: beacon): quantised velocity, estimated acceleration.
         self.pad_vel_seen = np.zeros((self.n, 3))
         self.pad_acc_filter = PadAccelFilter((self.n, 3))  # its ``acc`` is the estimate
+        # The pad's down position over the last seconds, newest first (deckhist layouts only).
+        self.heave_lags = np.zeros(0, dtype=np.intp)
+        if self.layout.size >= HEAVE_HIST.stop:
+            lags = np.array(HEAVE_LAGS_S) / cfg.dt_s
+            if not np.allclose(lags, np.round(lags)):
+                raise ValueError(f"{self.layout.name} needs dt_s to divide the lags {HEAVE_LAGS_S}, got {cfg.dt_s}")
+            self.heave_lags = np.round(lags).astype(np.intp)
+        self.heave_buf = np.zeros((int(self.heave_lags.max(initial=-1)) + MAX_DELAY_STEPS + 1, self.n))
         self.rngs: list[np.random.Generator] = []
         self.seed(seeds)
 
@@ -295,18 +307,33 @@ class LandingCore:
         self.dist[:, index] = distances(pos - pad.pos_ned_m, vel - pad.vel_ned_m_s)
         self.pad_vel_seen[index] = beacon_velocity(pad.vel_ned_m_s)
         self.pad_acc_filter.reset(index, self.pad_vel_seen[index])
+        if self.heave_lags.size:
+            depth = len(self.heave_buf)
+            past = self.ship.state(np.repeat(-cfg.dt_s * np.arange(depth), index.size), np.tile(index, depth))
+            self.heave_buf[:, index] = past.pos_ned_m[:, D].reshape(depth, index.size)
         if n_link:
             self.seen_hist[:, :, index] = self._now()[:, index][None]
         seen = self.seen()
-        self.obs[index] = build_observation(self.layout, *(x[index] for x in seen))
+        self.obs[index] = build_observation(self.layout, *(None if x is None else x[index] for x in seen))
 
     def seen(self) -> Kinematics:
         """What the policy sees this step: the vehicle and the pad as observed
         (``pad_observation``), as old as each slot's observation delay."""
         if not self.cfg.link_randomised:
             v = self.vehicle
-            return Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen())
-        return Kinematics(*np.einsum("hn,hknc->knc", self.obs_weights, self.seen_hist))
+            return Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen(), self._heave_hist())
+        return Kinematics(*np.einsum("hn,hknc->knc", self.obs_weights, self.seen_hist), self._heave_hist())
+
+    def _heave_hist(self) -> np.ndarray | None:
+        """The pad's down position at each heave lag minus now ``(n, lags)``, as old as the observation."""
+        if not self.heave_lags.size:
+            return None
+        buf = self.heave_buf
+        if not self.cfg.link_randomised:
+            return (buf[self.heave_lags] - buf[0]).T
+        h = np.arange(MAX_DELAY_STEPS + 1)
+        diff = buf[h[:, None] + self.heave_lags] - buf[h][:, None, :]  # (delay, lag, n)
+        return np.einsum("hn,hkn->nk", self.obs_weights, diff)
 
     def _now(self) -> np.ndarray:
         """The newest entry of ``seen_hist``: vehicle p, v, a and the pad as observed, ``(6, n, 3)``."""
@@ -362,6 +389,9 @@ class LandingCore:
         for _ in range(cfg.physics_substeps):
             self.vehicle.step(accel_des, input_gain=gain)
         pad = self.pad = self.ship.advance(cfg.dt_s)
+        if self.heave_lags.size:
+            self.heave_buf[1:] = self.heave_buf[:-1]
+            self.heave_buf[0] = pad.pos_ned_m[:, D]
         if cfg.pad_observation == "beacon":
             self._beacon_update()
         self.t_s += cfg.dt_s

@@ -14,6 +14,12 @@ rejected naming the key and the file:
 The run directory gets ``config.yaml`` (resolved), ``command.txt``, ``tb/``
 (TensorBoard), ``checkpoints/``, ``model.zip`` + ``vecnormalize.pkl``, the exported
 numpy ``policy.npz`` and ``eval.json`` (the DESIGN.md summary per scenario).
+
+``--resume`` continues a model. If the config's observation layout is longer than the
+model's (each layout extends the one before, ``companion.observation``), the model is
+*widened*: a fresh PPO of the config whose networks are the old ones, with zero weights
+on the new inputs, so it starts out acting exactly as the old policy; the new inputs'
+normalisation is measured on the env (:func:`widen`).
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import pickle
 import shlex
 import sys
 import time
@@ -218,6 +225,89 @@ def evaluate_policy_file(policy_path: Path, cfg: TrainConfig) -> list[dict[str, 
     return out
 
 
+def _new_normalisation(venv, ppo: PPOConfig):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    return VecNormalize(
+        venv, norm_obs=ppo.normalize_obs, norm_reward=ppo.normalize_reward, clip_obs=ppo.clip_obs, gamma=ppo.gamma
+    )
+
+
+def _new_model(vec, cfg: TrainConfig, out: Path):
+    import torch
+    from stable_baselines3 import PPO
+
+    ppo = cfg.ppo
+    activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[ppo.activation]
+    lr = ppo.learning_rate if ppo.final_learning_rate is None else _linear(ppo.learning_rate, ppo.final_learning_rate)
+    return PPO(
+        "MlpPolicy",
+        vec,
+        n_steps=ppo.n_steps,
+        batch_size=ppo.batch_size,
+        n_epochs=ppo.n_epochs,
+        learning_rate=lr,
+        gamma=ppo.gamma,
+        gae_lambda=ppo.gae_lambda,
+        clip_range=ppo.clip_range,
+        ent_coef=ppo.ent_coef,
+        vf_coef=ppo.vf_coef,
+        max_grad_norm=ppo.max_grad_norm,
+        target_kl=ppo.target_kl,
+        policy_kwargs={
+            "net_arch": {"pi": list(ppo.net_arch), "vf": list(ppo.net_arch)},
+            "activation_fn": activation,
+            "log_std_init": ppo.log_std_init,
+        },
+        tensorboard_log=str(out / "tb"),
+        seed=cfg.run.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+WIDEN_SAMPLE_STEPS = 50  # env steps (times n_envs) that measure the new inputs' normalisation
+
+
+def widen(old_model, old_vec, venv, cfg: TrainConfig, out: Path):
+    """A fresh model and normalisation for ``venv`` (a longer observation than the old
+    model's) that act exactly as the old ones: the old weights, zero on the new inputs.
+
+    The new inputs' mean and variance are measured over ``WIDEN_SAMPLE_STEPS`` steps of
+    the env under zero commands (the extra layouts' values describe the deck, not the
+    vehicle); the old inputs keep their statistics."""
+    old_size = old_model.observation_space.shape[0]
+    new_size = venv.observation_space.shape[0]
+    if new_size < old_size:
+        raise ConfigError(f"cannot widen a model of {old_size} inputs to a layout of {new_size}")
+    vec = _new_normalisation(venv, cfg.ppo)
+    model = _new_model(vec, cfg, out)
+    state = model.policy.state_dict()
+    for key, old in old_model.policy.state_dict().items():
+        new = state[key]
+        if new.shape == old.shape:
+            new.copy_(old)
+        elif new.ndim == 2 and new.shape[0] == old.shape[0] and new.shape[1] == new_size and old.shape[1] == old_size:
+            new.zero_()
+            new[:, :old_size] = old  # an input layer: the new inputs start unused
+        else:
+            raise ConfigError(f"cannot widen {key}: {tuple(old.shape)} -> {tuple(new.shape)} (another network?)")
+    model.policy.load_state_dict(state)
+    sample = [venv.reset()]
+    zero = np.zeros((venv.num_envs, *venv.action_space.shape), dtype=np.float32)
+    for _ in range(WIDEN_SAMPLE_STEPS):
+        venv.step_async(zero)
+        sample.append(venv.step_wait()[0])
+    sample = np.concatenate(sample)[:, old_size:]
+    rms = vec.obs_rms
+    rms.mean[:old_size], rms.var[:old_size] = old_vec.obs_rms.mean, old_vec.obs_rms.var
+    rms.mean[old_size:], rms.var[old_size:] = sample.mean(axis=0), sample.var(axis=0)
+    rms.count = old_vec.obs_rms.count
+    vec.ret_rms = old_vec.ret_rms
+    model.num_timesteps = old_model.num_timesteps
+    return model, vec
+
+
 def run(
     cfg: TrainConfig, out: Path, resume: Path | None = None, progress_bar: bool = True, command: str = ""
 ) -> dict[str, Any]:
@@ -238,42 +328,19 @@ def run(
     venv = make_vec_env(ppo.n_envs, **asdict(cfg.env))
     venv.seed(cfg.run.seed)
     if resume is not None:
-        vec = VecNormalize.load(str(normalisation_stats(resume)), venv)
-        model = PPO.load(str(resume), env=vec, device="cpu")
+        old = PPO.load(str(resume), device="cpu")
+        if old.observation_space.shape == venv.observation_space.shape:
+            vec = VecNormalize.load(str(normalisation_stats(resume)), venv)
+            model = PPO.load(str(resume), env=vec, device="cpu")
+        else:
+            print(f"widening {resume}: {old.observation_space.shape[0]} -> {venv.observation_space.shape[0]} inputs")
+            with normalisation_stats(resume).open("rb") as f:
+                old_vec = pickle.load(f)  # what VecNormalize.load reads, before it checks the env's shape
+            model, vec = widen(old, old_vec, venv, cfg, out)
+            venv.seed(cfg.run.seed)
     else:
-        vec = VecNormalize(
-            venv, norm_obs=ppo.normalize_obs, norm_reward=ppo.normalize_reward, clip_obs=ppo.clip_obs, gamma=ppo.gamma
-        )
-        activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[ppo.activation]
-        lr = (
-            ppo.learning_rate
-            if ppo.final_learning_rate is None
-            else _linear(ppo.learning_rate, ppo.final_learning_rate)
-        )
-        model = PPO(
-            "MlpPolicy",
-            vec,
-            n_steps=ppo.n_steps,
-            batch_size=ppo.batch_size,
-            n_epochs=ppo.n_epochs,
-            learning_rate=lr,
-            gamma=ppo.gamma,
-            gae_lambda=ppo.gae_lambda,
-            clip_range=ppo.clip_range,
-            ent_coef=ppo.ent_coef,
-            vf_coef=ppo.vf_coef,
-            max_grad_norm=ppo.max_grad_norm,
-            target_kl=ppo.target_kl,
-            policy_kwargs={
-                "net_arch": {"pi": list(ppo.net_arch), "vf": list(ppo.net_arch)},
-                "activation_fn": activation,
-                "log_std_init": ppo.log_std_init,
-            },
-            tensorboard_log=str(out / "tb"),
-            seed=cfg.run.seed,
-            device="cpu",
-            verbose=0,
-        )
+        vec = _new_normalisation(venv, ppo)
+        model = _new_model(vec, cfg, out)
     callbacks = []
     if cfg.run.checkpoint_every:
         callbacks.append(
@@ -349,7 +416,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"vsqp-train: {exc}", file=sys.stderr)
             return 2
     command = shlex.join(["vsqp-train", *(argv if argv is not None else sys.argv[1:])])
-    run(cfg, out, resume=args.resume, progress_bar=not args.no_progress, command=command)
+    try:
+        run(cfg, out, resume=args.resume, progress_bar=not args.no_progress, command=command)
+    except ConfigError as exc:
+        print(f"vsqp-train: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 
