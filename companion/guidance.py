@@ -35,7 +35,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from companion.observation import ACCEL_LIMIT_NED_M_S2, action_to_accel, build_observation
+from companion.observation import ACCEL_LIMIT_NED_M_S2, CMD_HISTORY, action_to_accel, build_observation
 from companion.policy import Policy, load_policy
 
 D = 2
@@ -170,21 +170,26 @@ class HoverHold:
 
 
 class PpoGuidance:
-    """A trained policy as a guidance law (memoryless: ``reset`` does nothing)."""
+    """A trained policy as a guidance law. Its memory, for the ``cmd`` layouts: the last
+    ``CMD_HISTORY`` commands it gave each vehicle (zero after ``reset``)."""
 
     def __init__(self, policy: Policy, n: int = 1):
         self.policy = policy
         self.n = n
         self.name = "ppo"
+        self._sent = np.zeros((n, CMD_HISTORY, 3))  # newest first
 
     def reset(self, index: np.ndarray | slice) -> None:
-        pass
+        self._sent[index] = 0.0
 
     def observe(self, k: Kinematics) -> np.ndarray:
-        return build_observation(self.policy.layout, *k)
+        return build_observation(self.policy.layout, *k, self._sent)
 
     def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
-        return action_to_accel(self.policy.act(self.observe(k)))
+        accel = action_to_accel(self.policy.act(self.observe(k)))
+        self._sent[:, 1:] = self._sent[:, :-1]
+        self._sent[:, 0] = accel
+        return accel
 
 
 BASELINES = {"pid-rel": PidRel, "pid-abs": PidAbs}

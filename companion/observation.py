@@ -44,6 +44,17 @@ paper's random walk puts about 0.1 m/s of noise on each beacon velocity but only
 centimetres on its positions. The companion interpolates them from the beacon fixes
 (``ShipEstimator.heave_history``); the env from its pad at each step.
 
+``deckcmd18-v1`` (``deck12-v1``) and ``deckhistcmd26-v1`` (``deckhist20-v1``) append
+
+=====  ================  =================================================  =====
++0-5   ``prev_cmd_ned``  the last two commands sent, N E D, newest first    m/s^2
+=====  ================  =================================================  =====
+
+On a link with latency the vehicle flies commands the policy sent one or two steps
+before; with them in the observation it knows what is still on its way. The policy
+law remembers its own commands (``companion.guidance.PpoGuidance``); the env the
+actions it was given.
+
 Action (paper Eq. 12)
 ---------------------
 Three values in [-1, 1]: desired acceleration N, E, D, scaled by :func:`action_to_accel`
@@ -79,6 +90,9 @@ class Layout:
     def size(self) -> int:
         return sum(width for _, width, _ in self.fields)
 
+    def has(self, field_name: str) -> bool:
+        return any(name == field_name for name, _, _ in self.fields)
+
     @property
     def bounds(self) -> np.ndarray:
         return np.concatenate([np.full(width, bound) for _, width, bound in self.fields])
@@ -101,10 +115,14 @@ _PAPER = (
 _DECK = (("pad_vel_d", 1, VEL_BOUND_M_S), ("pad_acc_d", 1, ACC_BOUND_M_S2), ("vel_d", 1, VEL_BOUND_M_S))
 HEAVE_LAGS_S = tuple(0.5 * k for k in range(1, 9))  # how long ago each heave-history value is
 _HIST = (("pad_heave_hist_d", len(HEAVE_LAGS_S), POS_BOUND_M),)
+CMD_HISTORY = 2  # previous commands in the cmd layouts
+_CMD = (("prev_cmd_ned", 3 * CMD_HISTORY, ACC_BOUND_M_S2),)
 LAYOUTS: dict[str, Layout] = {
     "paper9-v1": Layout("paper9-v1", _PAPER),
     "deck12-v1": Layout("deck12-v1", _PAPER + _DECK),
     "deckhist20-v1": Layout("deckhist20-v1", _PAPER + _DECK + _HIST),
+    "deckcmd18-v1": Layout("deckcmd18-v1", _PAPER + _DECK + _CMD),
+    "deckhistcmd26-v1": Layout("deckhistcmd26-v1", _PAPER + _DECK + _HIST + _CMD),
 }
 DEFAULT_LAYOUT = "paper9-v1"
 
@@ -133,13 +151,15 @@ def build_observation(
     pad_vel_ned_m_s: np.ndarray,
     pad_accel_ned_m_s2: np.ndarray,
     pad_heave_hist_m: np.ndarray | None = None,
+    prev_cmd_ned_m_s2: np.ndarray | None = None,
     out: np.ndarray | None = None,
 ) -> np.ndarray:
     """Observation ``(N, layout.size)`` float32 from ``(N, 3)`` vehicle and pad kinematics.
 
     ``pad_heave_hist_m`` ``(N, len(HEAVE_LAGS_S))``: the pad's down position at each lag
-    minus now, needed by (only) ``deckhist20-v1``. ``out`` may be a preallocated
-    ``(N, size)`` array to fill (the batched env's hot path).
+    minus now, needed by the ``deckhist`` layouts; ``prev_cmd_ned_m_s2`` ``(N, CMD_HISTORY,
+    3)``, the last commands sent (newest first), by the ``cmd`` layouts. ``out`` may be
+    a preallocated ``(N, size)`` array to fill (the batched env's hot path).
     """
     lay = get_layout(layout) if isinstance(layout, str) else layout
     vp = np.atleast_2d(vehicle_pos_ned_m)
@@ -156,10 +176,14 @@ def build_observation(
         out[:, PAD_VEL_D] = pv[:, D : D + 1]
         out[:, PAD_ACC_D] = np.atleast_2d(pad_accel_ned_m_s2)[:, D : D + 1]
         out[:, VEL_D] = vv[:, D : D + 1]
-    if lay.size >= HEAVE_HIST.stop:
+    if lay.has("pad_heave_hist_d"):
         if pad_heave_hist_m is None:
             raise ValueError(f"layout {lay.name} needs the pad's heave history")
         out[:, HEAVE_HIST] = np.reshape(pad_heave_hist_m, (n, len(HEAVE_LAGS_S)))
+    if lay.has("prev_cmd_ned"):
+        if prev_cmd_ned_m_s2 is None:
+            raise ValueError(f"layout {lay.name} needs the previous commands")
+        out[:, lay.slice("prev_cmd_ned")] = np.reshape(prev_cmd_ned_m_s2, (n, 3 * CMD_HISTORY))
     return out
 
 

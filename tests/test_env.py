@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import training
+from companion.observation import accel_to_action
 from training.env import (
     EnvConfig,
     LandingCore,
@@ -247,6 +248,33 @@ def test_heave_history_is_the_pads_past_as_the_companion_interpolates_it(ship):
     past = late.ship.state(np.append(t - lags, t), np.zeros(9, dtype=np.intp)).pos_ned_m[:, 2]
     truth = past[:-1] - past[-1]
     np.testing.assert_allclose(late.obs[0, HEAVE_HIST], truth, atol=1e-5)
+
+
+@pytest.mark.parametrize("layout", ["deck12-v1", "deckhist20-v1", "deckcmd18-v1", "deckhistcmd26-v1"])
+@pytest.mark.parametrize("delay", [0.0, 0.05])
+def test_the_policy_law_sees_what_the_env_observes(layout, delay):
+    """PpoGuidance builds its observation from what guidance is shown plus its own memory
+    of the commands it gave; for every layout that is the env's observation, step by step."""
+    from companion.guidance import PpoGuidance
+    from companion.observation import action_to_accel, get_layout
+    from companion.policy import Policy
+
+    size, rng = get_layout(layout).size, np.random.default_rng(2)
+    w = (rng.normal(size=(16, size)) * 0.3, rng.normal(size=(3, 16)))
+    policy = Policy(layout, "tanh", w, (np.zeros(16), np.zeros(3)), np.zeros(size), np.ones(size), 10.0, 1e-8)
+    cfg = EnvConfig(ship="seastate:4", observation=layout, obs_delay_s=(delay, delay), action_delay_s=(delay, delay))
+    core = LandingCore(3, cfg, seeds=[1, 2, 3])
+    core.reset_envs(np.arange(3))
+    law = PpoGuidance(policy, 3)
+    law.reset(np.arange(3))
+    for _ in range(20):
+        np.testing.assert_allclose(law.observe(core.seen()), core.obs, atol=1e-5)
+        accel = law.accel(core.seen(), cfg.dt_s)
+        core.step(accel_to_action(accel))
+    if get_layout(layout).has("prev_cmd_ned"):
+        sent = core.obs[:, get_layout(layout).slice("prev_cmd_ned")]
+        np.testing.assert_allclose(sent[:, :3], accel, atol=1e-5)
+        assert np.abs(sent).max() > 0.1 and np.allclose(action_to_accel(accel_to_action(accel)), accel)
 
 
 def _flown(cfg: EnvConfig, actions: np.ndarray, seed: int = 5) -> tuple[np.ndarray, np.ndarray]:

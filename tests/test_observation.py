@@ -53,7 +53,13 @@ def test_single_state_is_a_batch_of_one():
 
 
 def test_layout_sizes_and_unknown_layout():
-    assert {k: v.size for k, v in LAYOUTS.items()} == {"paper9-v1": 9, "deck12-v1": 12, "deckhist20-v1": 20}
+    assert {k: v.size for k, v in LAYOUTS.items()} == {
+        "paper9-v1": 9,
+        "deck12-v1": 12,
+        "deckhist20-v1": 20,
+        "deckcmd18-v1": 18,
+        "deckhistcmd26-v1": 26,
+    }
     with pytest.raises(ValueError, match="unknown observation layout"):
         get_layout("paper10")
 

@@ -91,10 +91,12 @@ def test_resume_from_checkpoint(trained, tmp_path):
     assert steps > int(ckpt.stem.split("_")[1])
 
 
-def test_resume_widens_to_a_longer_layout_acting_as_before(trained, tmp_path):
-    """Resuming a deck12 model with a deckhist20 config widens it: the same actions on the
-    first 12 inputs whatever the 8 new ones hold (zero weights on them), the new inputs'
-    normalisation measured, and training then goes on."""
+@pytest.mark.parametrize("layout", ["deckhist20-v1", "deckhistcmd26-v1"])
+def test_resume_widens_to_a_longer_layout_acting_as_before(trained, tmp_path, layout):
+    """Resuming a deck12 model with a longer layout's config widens it: the same actions
+    on the first 12 inputs whatever the new ones hold (zero weights on them), the new
+    inputs' normalisation measured, and training then goes on. A layout that does not
+    extend deck12 is refused."""
     import pickle
     from dataclasses import asdict
 
@@ -103,7 +105,7 @@ def test_resume_widens_to_a_longer_layout_acting_as_before(trained, tmp_path):
     from training.env import make_vec_env
 
     _, out = trained
-    wide_cfg = {**TINY, "env": {**TINY["env"], "observation": "deckhist20-v1"}}
+    wide_cfg = {**TINY, "env": {**TINY["env"], "observation": layout}}
     cfg_path = tmp_path / "wide.yaml"
     cfg_path.write_text(yaml.safe_dump(wide_cfg))
     cfg = train.load_train_config(cfg_path)
@@ -112,7 +114,8 @@ def test_resume_widens_to_a_longer_layout_acting_as_before(trained, tmp_path):
         old_vec = pickle.load(f)
     venv = make_vec_env(16, **asdict(cfg.env))
     model, vec = train.widen(old, old_vec, venv, cfg, tmp_path / "w")
-    obs = np.random.default_rng(1).normal(scale=2.0, size=(500, 20)).astype(np.float32)
+    size = venv.observation_space.shape[0]
+    obs = np.random.default_rng(1).normal(scale=2.0, size=(500, size)).astype(np.float32)
     new_a, _ = model.predict(vec.normalize_obs(obs), deterministic=True)
     old_a, _ = old.predict(old_vec.normalize_obs(obs[:, :12]), deterministic=True)
     np.testing.assert_allclose(new_a, old_a, atol=1e-6)
@@ -122,7 +125,7 @@ def test_resume_widens_to_a_longer_layout_acting_as_before(trained, tmp_path):
     wide = tmp_path / "wide"
     argv = ["--config", str(cfg_path), "--out", str(wide), "--resume", str(out / "model.zip"), "--no-progress"]
     assert train.main([*argv, "--total-timesteps", "512"]) == 0
-    assert load_policy(wide / "policy.npz").layout == "deckhist20-v1"
+    assert load_policy(wide / "policy.npz").layout == layout
     narrow = {**TINY, "env": {**TINY["env"], "observation": "paper9-v1"}}
     cfg_path.write_text(yaml.safe_dump(narrow))
     with pytest.raises(train.ConfigError, match="cannot widen"):

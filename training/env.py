@@ -23,7 +23,8 @@ acceleration (m/s^2) and vehicle vertical velocity (m/s), all down-positive.
 ``observation: deckhist20-v1`` appends to those the pad's down position 0.5, 1.0, ...
 4.0 s ago minus now (m); before the episode's start it comes from the ship model's
 past (a record's first sample at the earliest), as the companion has tracked the
-beacon before it starts a landing.
+beacon before it starts a landing. ``deckcmd18-v1`` and ``deckhistcmd26-v1`` append
+the last two commands the env was given (m/s^2, N E D, newest first; zero at the start).
 
 Action (paper Eq. 12; float32 in [-1, 1]^3)
 --------------------------------------------
@@ -96,7 +97,14 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from companion.estimator import PadAccelFilter
 from companion.guidance import Kinematics
-from companion.observation import ACTION_DIM, HEAVE_HIST, HEAVE_LAGS_S, action_to_accel, build_observation, get_layout
+from companion.observation import (
+    ACTION_DIM,
+    CMD_HISTORY,
+    HEAVE_LAGS_S,
+    action_to_accel,
+    build_observation,
+    get_layout,
+)
 from sitl.ship import PadState, PaperShipConfig, make_ship
 from sitl.vehicle import VehicleBatch
 from training.rewards import POS_H, RewardConfig, distances, step_reward
@@ -248,12 +256,13 @@ class LandingCore:
         self.pad_acc_filter = PadAccelFilter((self.n, 3))  # its ``acc`` is the estimate
         # The pad's down position over the last seconds, newest first (deckhist layouts only).
         self.heave_lags = np.zeros(0, dtype=np.intp)
-        if self.layout.size >= HEAVE_HIST.stop:
+        if self.layout.has("pad_heave_hist_d"):
             lags = np.array(HEAVE_LAGS_S) / cfg.dt_s
             if not np.allclose(lags, np.round(lags)):
                 raise ValueError(f"{self.layout.name} needs dt_s to divide the lags {HEAVE_LAGS_S}, got {cfg.dt_s}")
             self.heave_lags = np.round(lags).astype(np.intp)
         self.heave_buf = np.zeros((int(self.heave_lags.max(initial=-1)) + MAX_DELAY_STEPS + 1, self.n))
+        self.sent = np.zeros((self.n, CMD_HISTORY, 3)) if self.layout.has("prev_cmd_ned") else None  # newest first
         self.rngs: list[np.random.Generator] = []
         self.seed(seeds)
 
@@ -288,6 +297,8 @@ class LandingCore:
         tau = cfg.model_lag_max_s * draws[:, n_ship + 10]
         self.lag_alpha[index] = cfg.dt_s / (tau + cfg.dt_s)
         self.command[index] = 0.0
+        if self.sent is not None:
+            self.sent[index] = 0.0
         if n_link:
             link = draws[:, n_ship + 11 :]
             self.obs_weights[:, index] = _delay_weights(_uniform(cfg.obs_delay_s, link[:, 0]) / cfg.dt_s)
@@ -314,7 +325,8 @@ class LandingCore:
         if n_link:
             self.seen_hist[:, :, index] = self._now()[:, index][None]
         seen = self.seen()
-        self.obs[index] = build_observation(self.layout, *(None if x is None else x[index] for x in seen))
+        sent = None if self.sent is None else self.sent[index]
+        self.obs[index] = build_observation(self.layout, *(None if x is None else x[index] for x in seen), sent)
 
     def seen(self) -> Kinematics:
         """What the policy sees this step: the vehicle and the pad as observed
@@ -377,6 +389,9 @@ class LandingCore:
         """Advance every slot by one guidance step; returns the per-slot step result."""
         cfg = self.cfg
         accel_des = action_to_accel(np.reshape(action, (self.n, ACTION_DIM)))
+        if self.sent is not None:
+            self.sent[:, 1:] = self.sent[:, :-1]
+            self.sent[:, 0] = accel_des
         if cfg.link_randomised:
             accel_des = self._link_command(accel_des)
         if cfg.model_lag_max_s > 0:
@@ -430,7 +445,7 @@ class LandingCore:
         self.dist = dist
         if cfg.link_randomised:
             self._push_seen()
-        build_observation(self.layout, *self.seen(), out=self.obs)
+        build_observation(self.layout, *self.seen(), self.sent, out=self.obs)
         return {
             "reward": reward,
             "terminated": terminated,

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from dataclasses import replace
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-from companion.guidance import GuidanceLaw, Kinematics, make_guidance
+from companion.guidance import GuidanceLaw, Kinematics, PpoGuidance, make_guidance
 from companion.observation import accel_to_action
 from sitl.ship import RecordedShip
 from training.env import METRICS, OUTCOMES, EnvConfig, LandingCore, env_config
@@ -42,8 +43,10 @@ def run_episodes(
     each step (default: the vehicle, and the pad as the policy observes it); the
     sensitivity study ``tools/obs_sensitivity.py`` perturbs it."""
     observe = observe or _kinematics
-    core = LandingCore(episodes, cfg, seeds=[seed + i for i in range(episodes)])
     law = make_guidance(guidance, episodes) if isinstance(guidance, str) else guidance(episodes)
+    if isinstance(law, PpoGuidance):  # the env keeps what the policy's layout needs (the deck's history)
+        cfg = replace(cfg, observation=law.policy.layout)
+    core = LandingCore(episodes, cfg, seeds=[seed + i for i in range(episodes)])
     index = np.arange(episodes)
     uniforms = None
     if isinstance(core.ship, RecordedShip):

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from companion.observation import LAYOUTS, get_layout
 from training.env import EnvConfig, env_config, make_vec_env
 from vsqp_common.config import strict_from_dict
 from vsqp_common.files import write_json_atomic, write_text_atomic
@@ -274,12 +275,13 @@ def widen(old_model, old_vec, venv, cfg: TrainConfig, out: Path):
     model's) that act exactly as the old ones: the old weights, zero on the new inputs.
 
     The new inputs' mean and variance are measured over ``WIDEN_SAMPLE_STEPS`` steps of
-    the env under zero commands (the extra layouts' values describe the deck, not the
-    vehicle); the old inputs keep their statistics."""
+    the env flown by the old policy (as training will fly it: sampled actions); the old
+    inputs keep their statistics."""
     old_size = old_model.observation_space.shape[0]
     new_size = venv.observation_space.shape[0]
-    if new_size < old_size:
-        raise ConfigError(f"cannot widen a model of {old_size} inputs to a layout of {new_size}")
+    layout = get_layout(cfg.env.observation)
+    if not any(layout.fields[: len(lay.fields)] == lay.fields for lay in LAYOUTS.values() if lay.size == old_size):
+        raise ConfigError(f"cannot widen a model of {old_size} inputs to {layout.name}: it does not extend theirs")
     vec = _new_normalisation(venv, cfg.ppo)
     model = _new_model(vec, cfg, out)
     state = model.policy.state_dict()
@@ -294,9 +296,9 @@ def widen(old_model, old_vec, venv, cfg: TrainConfig, out: Path):
             raise ConfigError(f"cannot widen {key}: {tuple(old.shape)} -> {tuple(new.shape)} (another network?)")
     model.policy.load_state_dict(state)
     sample = [venv.reset()]
-    zero = np.zeros((venv.num_envs, *venv.action_space.shape), dtype=np.float32)
     for _ in range(WIDEN_SAMPLE_STEPS):
-        venv.step_async(zero)
+        action, _ = old_model.predict(old_vec.normalize_obs(sample[-1][:, :old_size]), deterministic=False)
+        venv.step_async(action)
         sample.append(venv.step_wait()[0])
     sample = np.concatenate(sample)[:, old_size:]
     rms = vec.obs_rms
