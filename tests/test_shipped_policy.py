@@ -28,7 +28,9 @@ def test_shipped_policy_loads_without_torch_and_is_small():
         "assert 'torch' not in sys.modules, 'torch imported'; print(pol.layout)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60)
-    assert out.stdout.strip() in ("paper9-v1", "deck12-v1")
+    from companion.observation import LAYOUTS
+
+    assert out.stdout.strip() in LAYOUTS
     assert SHIPPED_POLICY.stat().st_size < 2_000_000
 
 

@@ -1,7 +1,7 @@
 """Write ``docs/results.md``: the Table 2 layout for every guidance law on every scenario.
 
     python -m tools.make_results [--policy companion/policies/default.npz] [--episodes 200]
-        [--seed 0] [--records runs/ship] [--train-run runs/default] [--studies runs/studies]
+        [--seed 0] [--records runs/ship] [--train-run runs/default ...] [--studies runs/studies]
 
 Each row is a fresh ``vsqp-eval`` run (``training.eval_cli.run``): ppo, pid-rel and
 pid-abs on the same episodes of (a) the paper's test case, (b) each measured record
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
         "--train-run",
         type=Path,
         nargs="+",
-        default=[Path("runs/default")],
+        default=[Path("runs/default"), Path("runs/link"), Path("runs/deckhistcmd"), Path("runs/deckhistcmd2")],
         help="the training run directories of the policy, in order (their costs add up)",
     )
     p.add_argument("--out", type=Path, default=Path("docs"))

@@ -77,7 +77,8 @@ class Observer:
             i = len(self.veh_acc) - 1 - int(whole)
             a0, a1 = self.veh_acc[max(0, i)], self.veh_acc[max(0, i - 1)]
             veh_acc = (1.0 - frac) * a0 + frac * a1
-        return Kinematics(v.pos_ned_m, v.vel_ned_m_s, veh_acc, seen.pos_ned_m, seen.vel_ned_m_s, pad_acc)
+        # the rest as guidance is shown it (the deck's history included)
+        return core.seen()._replace(vehicle_accel_ned_m_s2=veh_acc, pad_accel_ned_m_s2=pad_acc)
 
 
 def main(argv: list[str] | None = None) -> int:
