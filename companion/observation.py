@@ -66,6 +66,7 @@ ANDI controller; vertically 2.5 m/s^2 keeps the thrust between 0.75 g and 1.25 g
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -90,20 +91,26 @@ class Layout:
     def size(self) -> int:
         return sum(width for _, width, _ in self.fields)
 
+    @cached_property
+    def _slices(self) -> dict[str, slice]:
+        out, start = {}, 0
+        for name, width, _ in self.fields:
+            out[name] = slice(start, start + width)
+            start += width
+        return out
+
     def has(self, field_name: str) -> bool:
-        return any(name == field_name for name, _, _ in self.fields)
+        return field_name in self._slices
 
     @property
     def bounds(self) -> np.ndarray:
         return np.concatenate([np.full(width, bound) for _, width, bound in self.fields])
 
     def slice(self, field_name: str) -> slice:
-        start = 0
-        for name, width, _ in self.fields:
-            if name == field_name:
-                return slice(start, start + width)
-            start += width
-        raise KeyError(f"layout {self.name} has no field {field_name!r}")
+        try:
+            return self._slices[field_name]
+        except KeyError:
+            raise KeyError(f"layout {self.name} has no field {field_name!r}") from None
 
 
 POS_BOUND_M, VEL_BOUND_M_S, ACC_BOUND_M_S2 = 100.0, 50.0, 20.0
@@ -172,7 +179,7 @@ def build_observation(
     np.subtract(vp, np.atleast_2d(pad_pos_ned_m), out=out[:, REL_POS], casting="same_kind")
     np.subtract(vv, pv, out=out[:, REL_VEL], casting="same_kind")
     out[:, ACCEL] = np.atleast_2d(vehicle_accel_ned_m_s2)
-    if lay.size >= VEL_D.stop:
+    if lay.has("vel_d"):
         out[:, PAD_VEL_D] = pv[:, D : D + 1]
         out[:, PAD_ACC_D] = np.atleast_2d(pad_accel_ned_m_s2)[:, D : D + 1]
         out[:, VEL_D] = vv[:, D : D + 1]

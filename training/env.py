@@ -261,7 +261,8 @@ class LandingCore:
             if not np.allclose(lags, np.round(lags)):
                 raise ValueError(f"{self.layout.name} needs dt_s to divide the lags {HEAVE_LAGS_S}, got {cfg.dt_s}")
             self.heave_lags = np.round(lags).astype(np.intp)
-        self.heave_buf = np.zeros((int(self.heave_lags.max(initial=-1)) + MAX_DELAY_STEPS + 1, self.n))
+        depth = int(self.heave_lags.max()) + MAX_DELAY_STEPS + 1 if self.heave_lags.size else 0
+        self.heave_buf = np.zeros((depth, self.n))
         self.sent = np.zeros((self.n, CMD_HISTORY, 3)) if self.layout.has("prev_cmd_ned") else None  # newest first
         self.rngs: list[np.random.Generator] = []
         self.seed(seeds)

@@ -317,7 +317,6 @@ def run(
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CheckpointCallback
-    from stable_baselines3.common.vec_env import VecNormalize
 
     from training.evaluate import format_summary
 
@@ -330,15 +329,16 @@ def run(
     venv = make_vec_env(ppo.n_envs, **asdict(cfg.env))
     venv.seed(cfg.run.seed)
     if resume is not None:
-        old = PPO.load(str(resume), device="cpu")
-        if old.observation_space.shape == venv.observation_space.shape:
-            vec = VecNormalize.load(str(normalisation_stats(resume)), venv)
+        with normalisation_stats(resume).open("rb") as f:
+            old_vec = pickle.load(f)  # VecNormalize.load's first half; set_venv (which checks the shape) is its second
+        old_size, new_size = old_vec.observation_space.shape[0], venv.observation_space.shape[0]
+        if old_size == new_size:
+            old_vec.set_venv(venv)
+            vec = old_vec
             model = PPO.load(str(resume), env=vec, device="cpu")
         else:
-            print(f"widening {resume}: {old.observation_space.shape[0]} -> {venv.observation_space.shape[0]} inputs")
-            with normalisation_stats(resume).open("rb") as f:
-                old_vec = pickle.load(f)  # what VecNormalize.load reads, before it checks the env's shape
-            model, vec = widen(old, old_vec, venv, cfg, out)
+            print(f"widening {resume}: {old_size} -> {new_size} inputs")
+            model, vec = widen(PPO.load(str(resume), device="cpu"), old_vec, venv, cfg, out)
             venv.seed(cfg.run.seed)
     else:
         vec = _new_normalisation(venv, ppo)
