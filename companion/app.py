@@ -67,14 +67,23 @@ class CompanionConfig:
     acceleration target persists until it times out (3 s by default), so a lost uplink
     would keep the last command going; at 0.3 s (three setpoints at 10 Hz) the autopilot
     brakes and holds instead. ArduPilot Copter's parameter; a PX4 user sets COM_OF_LOSS_T."""
-    latency_lead: bool = False
-    """Fly the guidance law on the state predicted one link round trip ahead (TIMESYNC):
-    the data are half a round trip old when they arrive and the command takes effect half a
-    round trip after it is sent; the policy was trained with neither. Off by default: in
-    the fault matrix's 50 ms cell it gained nothing (docs/reliability.md). The round trip
-    is measured and reported (summary ``round_trip_s``) either way."""
+    latency_lead: float = 0.0
+    """Fly the guidance law on the state predicted this fraction of the link's round trip
+    (TIMESYNC, summary ``round_trip_s``) ahead; 0 turns it off. The vehicle clock is
+    synced on arrivals, so a constant downlink delay is invisible in the stamps: without
+    the lead every state is that delay older than it looks. Half the round trip is the
+    downlink's share on a symmetric link. The uplink's share is left to the law: the
+    policy trained with late commands and sees its last two. Off by default: on a
+    downlink-only delay it helped, on the fault matrix's symmetric 50 ms cell it did not
+    (docs/reliability.md, "The 50 ms cell taken apart")."""
     max_lead_s: float = 0.4
     limits: Limits = field(default_factory=Limits)
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.latency_lead <= 1.0:
+            raise ValueError(f"latency_lead must be a fraction of the round trip in [0, 1], got {self.latency_lead}")
+        if not 0.0 <= self.max_lead_s <= 1.0:
+            raise ValueError(f"max_lead_s must be in [0, 1] s, got {self.max_lead_s}")
 
 
 @dataclass
@@ -87,6 +96,7 @@ class Touchdown:
     vehicle_age_s: float = 0.0  # age of the vehicle state the last command was built on
     ship_age_s: float = 0.0  # age of the beacon fix then
     verdict: str = "ok"  # the supervisor's verdict on the last tick before contact
+    impact_from: str = "relative state"  # or "velocity jump" (Companion._judge_impact)
 
 
 class Companion:
@@ -115,12 +125,15 @@ class Companion:
         self.round_trip = RoundTrip()
         self._timesync_sent_mono = -math.inf
         self.touchdown: Touchdown | None = None
+        self.touchdown_at_s = math.nan  # vehicle time the TOUCHDOWN phase began
+        self.abort_reason = ""
+        self.climb_out_since_s = math.nan
         self.outcome: str | None = None
         self.reason = ""
         self.guidance_start_s: float | None = None
         self.approach_ok_since_s: float | None = None
         self.last_height_m = math.inf
-        self.recent_samples: deque[dict[str, float]] = deque()  # the contact samples of the last CONTACT_WINDOW_S
+        self.recent_samples: deque[dict[str, float]] = deque()  # the contact samples of the last IMPACT_WINDOW_S
         self.gates_since_mono: float | None = None
         self.commanding = False
         self.status_line = ""
@@ -250,11 +263,15 @@ class Companion:
         )
 
     CONTACT_WINDOW_S = 0.3  # samples before a contact the autopilot reported that may hold the impact
+    IMPACT_WINDOW_S = 1.0  # samples kept for the velocity jump (before the contact)
+    SETTLE_S = 0.3  # vehicle seconds of samples after a contact before the impact is judged
+    DECK_MATCH_M_S = 0.35  # on the deck: its velocity within this of the beacon's (the beacon's error)
 
     def _track_contact(self, now_s: float) -> None:
         """Touchdown from the estimates: the first state at or below the pad; the impact
-        is taken from the last state above it (the one the vehicle hit the deck with)."""
-        if self.supervisor.phase != Phase.LANDING:
+        is taken from the last state above it (the one the vehicle hit the deck with).
+        After the contact the samples go on being kept for ``_judge_impact``."""
+        if self.supervisor.phase not in (Phase.LANDING, Phase.TOUCHDOWN):
             return
         pad = self.ship.state(now_s)
         if pad is None:
@@ -266,14 +283,39 @@ class Companion:
             "v_dz": abs(self.vehicle.vel[2]),
             "v_rel_z": abs(self.vehicle.vel[2] - pad.vel_ned_m_s[2]),
             "d_xy": math.hypot(rel[0], rel[1]),
+            "vel_d": float(self.vehicle.vel[2]),
+            "pad_vel_d": float(pad.vel_ned_m_s[2]),
         }
+        if self.supervisor.phase == Phase.TOUCHDOWN:
+            self.recent_samples.append(sample)
+            return
         on_ground = self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
         if (height <= 0.0 or on_ground) and self.touchdown is None:
             self.touchdown = self._touchdown_from(self.recent_samples[-1] if self.recent_samples else sample)
         self.recent_samples.append(sample)
-        while now_s - self.recent_samples[0]["t"] > self.CONTACT_WINDOW_S:
+        while now_s - self.recent_samples[0]["t"] > self.IMPACT_WINDOW_S:
             self.recent_samples.popleft()
         self.last_height_m = height
+
+    def _judge_impact(self) -> None:
+        """The impact from the vehicle's own velocity, where it can be had: on the deck the
+        vehicle moves with it, so the drop of its vertical velocity across the contact is
+        its speed relative to the deck, without the beacon's velocity error (which is what
+        the estimate from the relative state carries; against the SITL's ground truth it
+        called 15 % of the fault matrix's touchdowns wrongly). Taken from the largest drop
+        between two consecutive samples around the contact, if the vehicle then moves as
+        the beacon says the deck does (within DECK_MATCH_M_S); otherwise the relative-state
+        estimate stands (``impact_from`` in the summary says which)."""
+        td = self.touchdown
+        if td is None:
+            return
+        s = [x for x in self.recent_samples if td.t_s - self.IMPACT_WINDOW_S <= x["t"] <= td.t_s + self.SETTLE_S]
+        drops = [(a["vel_d"] - b["vel_d"], a, b) for a, b in zip(s, s[1:], strict=False)]
+        if not drops:
+            return
+        drop, before, after = max(drops, key=lambda d: d[0])
+        if drop > 0 and abs(after["vel_d"] - after["pad_vel_d"]) <= self.DECK_MATCH_M_S:
+            td.v_rel_z, td.v_dz, td.impact_from = drop, abs(before["vel_d"]), "velocity jump"
 
     def _touchdown_from(self, s: dict[str, float]) -> Touchdown:
         start = self.guidance_start_s if self.guidance_start_s is not None else s["t"]
@@ -333,7 +375,15 @@ class Companion:
             elif mono_s - self.gates_since_mono > self.cfg.gate_timeout_s:
                 self._finish("aborted", f"start-up gate timed out: waiting for {', '.join(missing)}")
             return
+        if phase == Phase.CLIMB_OUT:
+            self._climb_out_tick(now)
+            return
         if phase == Phase.TOUCHDOWN:
+            if self.touchdown is not None and now < self.touchdown_at_s + self.SETTLE_S:
+                return  # samples of the vehicle on the deck still coming: they give the impact
+            self._judge_impact()
+            td = self.touchdown
+            self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: impact {td.v_rel_z:.2f} m/s ({td.impact_from})")
             self._finish("landed" if self._soft() else "crashed", "touchdown")
             return
         if (
@@ -346,7 +396,8 @@ class Companion:
             # The autopilot saw the contact first (landed state, or a crash disarm): a touchdown,
             # not a mode loss. The latest sample may already be on the deck (moving with it),
             # so the impact is the hardest of the last CONTACT_WINDOW_S.
-            self.touchdown = self._touchdown_from(max(self.recent_samples, key=lambda x: x["v_rel_z"]))
+            window = [x for x in self.recent_samples if self.recent_samples[-1]["t"] - x["t"] <= self.CONTACT_WINDOW_S]
+            self.touchdown = self._touchdown_from(max(window, key=lambda x: x["v_rel_z"]))
         if phase == Phase.LANDING and self.touchdown is not None:
             self._touchdown(now)
             return
@@ -427,11 +478,12 @@ class Companion:
         return k if ahead is None else ahead
 
     def lead_s(self) -> float:
-        """How far ahead the guidance law's state is predicted: the measured round trip."""
+        """How far ahead the guidance law's state is predicted: ``latency_lead`` times the
+        measured round trip, at most ``max_lead_s`` (0 before the first TIMESYNC echo)."""
         rtt = self.round_trip.estimate_s()
-        if not self.cfg.latency_lead or rtt is None:
+        if self.cfg.latency_lead <= 0 or rtt is None:
             return 0.0
-        return min(max(rtt, 0.0), self.cfg.max_lead_s)
+        return min(max(self.cfg.latency_lead * rtt, 0.0), self.cfg.max_lead_s)
 
     GUID_TIMEOUT_RETRY_S = 1.0  # wall seconds between PARAM_SETs until the autopilot echoes it
     GUID_TIMEOUT_TRIES = 5  # then give up: an autopilot without it (PX4: COM_OF_LOSS_T) never echoes
@@ -511,20 +563,58 @@ class Companion:
         td = self.touchdown
         self._send(np.zeros(3), now)  # an acceleration target persists: cancel it first
         self.supervisor.enter(Phase.TOUCHDOWN, now)
+        self.touchdown_at_s = now
         self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-        self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: touchdown v_rel_z {td.v_rel_z:.2f} m/s, d_xy {td.d_xy:.2f} m")
+        self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: touchdown, d_xy {td.d_xy:.2f} m")
         self.commanding = False
 
     def _soft(self) -> bool:
         td = self.touchdown
         return td is not None and td.v_rel_z <= 0.5 and td.d_xy <= 0.5
 
+    CLIMB_OUT_HEIGHT_M = 3.0  # over the pad's last fix: clear of a heaving deck (the paper's: +-1 m)
+    CLIMB_OUT_MAX_S = 6.0  # vehicle seconds; then hand back wherever it is
+
     def _abort(self, now: float, reason: str) -> None:
         self._say(mavlink.MAV_SEVERITY_CRITICAL, f"Abort: {reason}"[:50])
+        if self.guided_armed() and self._height_over_last_fix() < self.CLIMB_OUT_HEIGHT_M:
+            # Handed back here, the autopilot's hold (LOITER) keeps its height over the sea,
+            # and the deck rose into a vehicle aborted 0.3 m over it at 1.2 m/s (fault matrix).
+            self.abort_reason, self.climb_out_since_s = reason, now
+            self.supervisor.enter(Phase.CLIMB_OUT, now)
+            self._climb_out_tick(now)
+            return
+        self._hand_back(now, reason)
+
+    def _hand_back(self, now: float, reason: str) -> None:
         if self.guided_armed():
             self._send(np.array([0.0, 0.0, -1.0]), now)  # climb away from the deck
         self.out.set_mode(COPTER_MODES[self.cfg.handback_mode])
         self._finish("aborted", reason)
+
+    def _height_over_last_fix(self) -> float:
+        """The vehicle's height over the pad's last beacon fix (inf without either)."""
+        last = self.ship.last
+        d = self.vehicle.pos[2]
+        return math.inf if last is None or not math.isfinite(d) else float(last.pos_ned_m[2] - d)
+
+    def _climb_out_tick(self, now: float) -> None:
+        """An abort near the deck: a velocity target up (the hold's: 1 m/s plus the deck's
+        rise at its last fix, with the pad horizontally), flown by the autopilot on its own
+        state, until CLIMB_OUT_HEIGHT_M over the pad's last fix or CLIMB_OUT_MAX_S; then the
+        hand-back. The pilot taking the vehicle (a mode change, a disarm) ends it at once."""
+        if not self.guided_armed():
+            self.commanding = False
+            self._finish("aborted", f"{self.abort_reason}; vehicle left GUIDED during the climb-out")
+            return
+        height = self._height_over_last_fix()
+        if height >= self.CLIMB_OUT_HEIGHT_M or now - self.climb_out_since_s >= self.CLIMB_OUT_MAX_S:
+            self._hand_back(now, f"{self.abort_reason}; climbed out to {height:.1f} m over the deck")
+            return
+        target = self.hold_velocity(None)
+        rise = max(0.0, -float(self.ship.last.vel_ned_m_s[2])) if self.ship.last is not None else 0.0
+        target[2] = -min(self.HOLD_CLIMB_M_S + rise, self.HOLD_MAX_CLIMB_M_S)
+        self._send_velocity(target, now)
 
     def _finish(self, outcome: str, reason: str) -> None:
         self.outcome = outcome
@@ -566,6 +656,7 @@ class Companion:
                 "vehicle_age_s": td.vehicle_age_s if math.isfinite(td.vehicle_age_s) else None,
                 "ship_age_s": td.ship_age_s if math.isfinite(td.ship_age_s) else None,
                 "verdict": td.verdict,
+                "impact_from": td.impact_from,
             }
         )
         out["guidance"] = self.cfg.guidance

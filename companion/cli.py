@@ -63,9 +63,17 @@ def load_config(path: Path | None, overrides: dict) -> CompanionConfig:
             raise ValueError(f"{path}: {exc}") from None
         if not isinstance(data, dict):
             raise ValueError(f"{path}: expected a mapping of companion settings")
-    cfg = strict_from_dict(CompanionConfig, data, str(path))
+    origin = str(path) if path is not None else "companion settings"
+    try:
+        cfg = strict_from_dict(CompanionConfig, data, origin)
+    except ValueError as exc:  # a value CompanionConfig refuses: name the file
+        text = str(exc)
+        raise ValueError(text if text.startswith(f"{origin}:") else f"{origin}: {text}") from None
     names = {f.name for f in fields(CompanionConfig)}
-    return replace(cfg, **{k: v for k, v in overrides.items() if k in names and v is not None})
+    try:
+        return replace(cfg, **{k: v for k, v in overrides.items() if k in names and v is not None})
+    except ValueError as exc:
+        raise ValueError(f"command line: {exc}") from None
 
 
 def run(
@@ -156,7 +164,7 @@ def run(
     return summary
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vsqp-companion", description=__doc__.splitlines()[0])
     p.add_argument("--connect", required=True, help="pymavlink connection string, e.g. udp:127.0.0.1:14550")
     p.add_argument("--guidance", choices=("ppo", "pid-rel", "pid-abs"))
@@ -164,6 +172,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--vehicle-sysid", type=int)
     p.add_argument("--ship-sysid", type=int)
     p.add_argument("--rate", type=float, dest="rate_hz")
+    p.add_argument(
+        "--latency-lead",
+        type=float,
+        metavar="F",
+        help="fly guidance on the state F times the measured round trip ahead (0: off; 0.5: a symmetric downlink)",
+    )
     p.add_argument("--takeoff", action="store_true", default=None, help="take off from the deck first")
     p.add_argument("--signing-key", type=Path)
     p.add_argument("--log", type=Path, help="folder for the flight tlog, log and summary")
@@ -172,7 +186,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", type=Path)
     p.add_argument("--timeout", type=float, default=600.0, help="give up after this many wall seconds")
     p.add_argument("--quiet", action="store_true")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         cfg = load_config(args.config, vars(args))
         key = read_key_file(args.signing_key) if args.signing_key else None  # KeyFileError is a ValueError

@@ -8,6 +8,7 @@ takeoff    (``--takeoff``) GUIDED, arm, climb to the approach height above the p
 approach   holding over the pad at the approach height until settled
 landing    the guidance law flies the descent
 touchdown  contact detected; setpoints stop, disarm requested
+climb-out  an abort near the deck: climbing clear of it before the hand-back
 done       summary written
 aborted    the supervisor gave up: climb away and hand back to the autopilot
 ========== ==================================================================================
@@ -45,6 +46,7 @@ class Phase(StrEnum):
     APPROACH = "approach"
     LANDING = "landing"
     TOUCHDOWN = "touchdown"
+    CLIMB_OUT = "climb-out"
     DONE = "done"
     ABORTED = "aborted"
 

@@ -235,6 +235,45 @@ def test_stale_beacon_holds_then_aborts_and_hands_back():
     assert comp.summary()["safety_events"]["hold"] > 0
 
 
+def abort_near_the_deck(pilot_takes_over=False):
+    """A landing that runs past the time limit 0.4 m over the pad: the abort must climb
+    clear of the deck before it hands back (the autopilot's LOITER holds height over the
+    sea, and a heaving deck rises into it). The test's vehicle flies the velocity targets."""
+    from companion.supervisor import Limits
+
+    comp, out = make(approach_height_m=0.4, limits=Limits(time_limit_s=2.0))
+    world = World(comp, veh_pos=(0.0, 0.0, -0.4))
+    world.start()
+    world.run(3.0)
+    assert comp.supervisor.phase == Phase.LANDING
+    heights = []
+    for _ in range(200):
+        if out.velocities and comp.supervisor.phase == Phase.CLIMB_OUT:
+            world.veh[1] = out.velocities[-1][1]
+            world.veh[0] = world.veh[0] + world.veh[1] * 0.05
+            heights.append(-world.veh[0][2])
+            if pilot_takes_over and heights[-1] > 1.0:
+                world.mode = 5
+                world.feed(heartbeat(world.mode, world.armed))
+        world.step()
+        if comp.outcome:
+            break
+    return comp, out, heights
+
+
+def test_an_abort_near_the_deck_climbs_clear_before_handing_back():
+    comp, out, heights = abort_near_the_deck()
+    assert comp.outcome == "aborted" and "landing took longer" in comp.reason and "climbed out" in comp.reason
+    assert heights and heights[-1] >= Companion.CLIMB_OUT_HEIGHT_M and out.modes[-1] == 5  # then LOITER
+    assert all(v[1][2] <= -Companion.HOLD_CLIMB_M_S for v in out.velocities[-len(heights) :])  # up at 1 m/s or more
+
+
+def test_the_pilot_ends_a_climb_out_at_once():
+    comp, out, heights = abort_near_the_deck(pilot_takes_over=True)
+    assert comp.outcome == "aborted" and "left GUIDED" in comp.reason
+    assert 1.0 < heights[-1] < Companion.CLIMB_OUT_HEIGHT_M and not out.modes  # no hand-back fought over
+
+
 def test_stale_vehicle_state_holds():
     comp, out = make()
     world = World(comp)
@@ -295,14 +334,15 @@ def test_touchdown_ends_with_summary_and_disarm():
     world.start()
     world.run(3.0)
     assert comp.supervisor.phase == Phase.LANDING
-    for _ in range(120):  # descend onto the pad at 0.3 m/s
-        world.veh[1] = np.array([0.0, 0.0, 0.3])
-        world.veh[0] = world.veh[0] + world.veh[1] * 0.05
+    for _ in range(120):  # descend onto the pad at 0.3 m/s, and stop on it
+        world.veh[1] = np.array([0.0, 0.0, 0.3 if world.veh[0][2] < 0 else 0.0])
+        world.veh[0] = np.minimum(world.veh[0] + world.veh[1] * 0.05, [np.inf, np.inf, 0.0])
         world.step()
         if comp.outcome:
             break
     s = comp.summary()
     assert s["outcome"] == "landed" and s["v_rel_z"] == pytest.approx(0.3, abs=0.02)
+    assert s["at_touchdown"]["impact_from"] == "velocity jump"
     assert any(c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and p[0] == 0 for c, p in out.commands)
     assert np.allclose(out.setpoints[-1][1], 0.0)  # the persistent acceleration target cancelled
 
@@ -415,7 +455,7 @@ class RecordingLaw(PidRel):
 
 def test_guidance_is_flown_one_round_trip_ahead():
     law = RecordingLaw()
-    comp, out = make(law=law, latency_lead=True)
+    comp, out = make(law=law, latency_lead=1.0)
     world = World(comp)
     world.start()
     world.veh[1] = np.array([0.0, 0.0, 0.5])  # descending at 0.5 m/s
@@ -435,9 +475,25 @@ def test_guidance_is_flown_one_round_trip_ahead():
     at_tick = comp.kinematics(now).vehicle_pos_ned_m[0, 2]
     assert law.seen[-1].vehicle_pos_ned_m[0, 2] == pytest.approx(at_tick + 0.5 * lead, abs=0.03)
     assert comp.summary()["round_trip_s"] == pytest.approx(lead)
-    comp2, _ = make()  # the default: measured, not used
-    comp2.round_trip = comp.round_trip
-    assert comp2.lead_s() == 0.0 and comp2.summary()["round_trip_s"] == pytest.approx(lead)
+    off, _ = make(latency_lead=0.0)  # measured, not used
+    off.round_trip = comp.round_trip
+    assert off.lead_s() == 0.0 and off.summary()["round_trip_s"] == pytest.approx(lead)
+    half, _ = make(latency_lead=0.5)  # the downlink's share of a symmetric link
+    half.round_trip = comp.round_trip
+    assert half.lead_s() == pytest.approx(0.5 * lead) and half.summary()["lead_s"] == pytest.approx(0.5 * lead)
+    capped, _ = make(latency_lead=1.0, max_lead_s=0.05)
+    capped.round_trip = comp.round_trip
+    assert capped.lead_s() == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize("bad", [{"latency_lead": 1.5}, {"latency_lead": -0.1}, {"max_lead_s": -1.0}])
+def test_latency_lead_settings_out_of_range_are_refused(tmp_path, bad):
+    from companion.cli import load_config
+
+    path = tmp_path / "companion.yaml"
+    path.write_text("".join(f"{k}: {v}\n" for k, v in bad.items()))
+    with pytest.raises(ValueError, match=f"{path}.*{next(iter(bad))}"):
+        load_config(path, {})
 
 
 def test_stale_limits_tighten_near_the_deck():
@@ -522,6 +578,44 @@ def test_approach_hold_keeps_its_height_against_a_steady_push(push_d_m_s2):
 
     assert fly(HoverHold(1)) < 0.3
     assert fly(PidRel(1, descent_max_m_s=0.0)) > 5.0
+
+
+def land_on_a_rising_deck(beacon_error_m_s, reported_after_contact_m_s=0.0):
+    """The deck rises at 0.3 m/s, the vehicle comes down at 0.15 m/s: 0.45 m/s relative
+    (soft). The beacon's velocity is off by ``beacon_error_m_s`` (its position is right).
+    At contact the vehicle is carried up with the deck; its reported velocity then is
+    the deck's plus ``reported_after_contact_m_s``."""
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+    world.run(3.0)
+    assert comp.supervisor.phase == Phase.LANDING
+    deck_d, dt = -0.3, 0.05
+    world.pad[1] = np.array([0.0, 0.0, deck_d + beacon_error_m_s])  # what the beacon says
+    for _ in range(200):
+        world.pad[0] = world.pad[0] + np.array([0.0, 0.0, deck_d * dt])
+        on_deck = world.veh[0][2] >= world.pad[0][2]
+        world.veh[1] = np.array([0.0, 0.0, deck_d + reported_after_contact_m_s if on_deck else 0.15])
+        world.veh[0] = world.pad[0].copy() if on_deck else world.veh[0] + world.veh[1] * dt
+        world.step(dt)
+        if comp.outcome:
+            break
+    return comp.summary()
+
+
+def test_impact_is_the_vehicles_own_velocity_jump_not_the_beacons_velocity():
+    """The beacon overstates the deck's rise by 0.25 m/s: from the relative state the
+    touchdown looks like 0.7 m/s, a crash. The vehicle's own velocity drops by 0.45 m/s at
+    contact and then moves as the deck does: a soft landing, which it was."""
+    s = land_on_a_rising_deck(beacon_error_m_s=-0.25)
+    assert s["outcome"] == "landed" and s["v_rel_z"] == pytest.approx(0.45, abs=0.03)
+    assert s["at_touchdown"]["impact_from"] == "velocity jump" and s["v_dz"] == pytest.approx(0.15, abs=0.03)
+
+
+def test_impact_falls_back_to_the_relative_state_when_the_vehicle_does_not_move_with_the_deck():
+    s = land_on_a_rising_deck(beacon_error_m_s=-0.25, reported_after_contact_m_s=0.6)
+    assert s["at_touchdown"]["impact_from"] == "relative state"
+    assert s["outcome"] == "crashed" and s["v_rel_z"] == pytest.approx(0.7, abs=0.05)
 
 
 def test_crash_disarm_after_the_vehicle_settled_on_the_deck_keeps_the_impact():

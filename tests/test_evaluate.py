@@ -138,3 +138,20 @@ def test_offline_faults_cells_and_table(tmp_path):
     text = doc.read_text()
     assert text.startswith("# log") and "| `link:100,0` | pid-rel |" in text and offline_faults.END in text
     assert offline_faults.main(["--cells", "windy"]) == 2
+
+
+def test_offline_faults_one_direction_and_to_contact(capsys):
+    from tools import offline_faults
+
+    assert offline_faults.cell_settings("obs:50") == {"obs_delay_s": (0.05, 0.05)}
+    assert offline_faults.cell_settings("act:100") == {"action_delay_s": (0.1, 0.1)}
+
+    def mean_ttc(*extra):
+        assert offline_faults.main(["--guidance", "pid-rel", "--episodes", "6", "--cells", "clean", *extra]) == 0
+        out = capsys.readouterr().out
+        return out, float(out.strip().splitlines()[-1].strip("|").split("|")[-1])
+
+    paper_end, ttc_paper = mean_ttc()
+    contact_end, ttc_contact = mean_ttc("--contact")
+    assert "to contact" in contact_end and "to contact" not in paper_end
+    assert ttc_contact > ttc_paper  # the same episodes, flown on from 0.1 m down to the deck

@@ -73,6 +73,30 @@ def test_spec_is_strict_and_frames_are_classified():
     assert frame_source(b"\x00garbage") == (None, None)
 
 
+@pytest.mark.parametrize("cell", fault_matrix.CELLS + fault_matrix.DIAGNOSTIC_CELLS, ids=lambda c: c.name)
+def test_every_matrix_cell_passes_options_its_tools_accept(cell):
+    """A typo in a cell (a missing spec file, a companion option that does not exist)
+    would only show as 20 failed landings; each tool's own parser checks it here."""
+    from companion.cli import load_config
+    from tools.fault_relay import build_parser, spec_from_args
+
+    relay = build_parser().parse_args(["--listen", "127.0.0.1:1", "--to", "127.0.0.1:2", *cell.relay])
+    if relay.spec is not None:
+        relay.spec = REPO / relay.spec  # the matrix runs the relay in the repository
+    spec = spec_from_args(relay)
+    assert set(spec) == set(CHANNELS)
+    if "down only" in cell.name or "downlink only" in cell.name:
+        assert spec["up"] == Faults() and any(spec[ch].latency_s > 0 for ch in ("down_vehicle", "down_ship"))
+    if "uplink only" in cell.name:
+        assert spec["up"].latency_s > 0 and spec["down_vehicle"] == spec["down_ship"] == Faults()
+    from companion.cli import build_parser as companion_parser
+
+    args = companion_parser().parse_args(["--connect", "udp:127.0.0.1:1", *cell.companion])  # exits on a typo
+    cfg = load_config(None, vars(args))
+    if "lead" in cell.name:
+        assert cfg.latency_lead == float(cell.name.rsplit(" ", 1)[1]) > 0
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_reduced_fault_matrix(tmp_path):

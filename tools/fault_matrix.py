@@ -47,6 +47,7 @@ class Cell:
     name: str
     relay: tuple[str, ...] = ()  # tools.fault_relay options
     sitl: tuple[str, ...] = ()  # vsqp-sitl options
+    companion: tuple[str, ...] = ()  # vsqp-companion options
 
 
 def _link(loss: float, latency_s: float) -> Cell:
@@ -71,6 +72,17 @@ CELLS: list[Cell] = [
     Cell("wind gusts 0.5 m/s^2", sitl=("--wind", "0.5")),
 ]
 REDUCED = ("loss 10% latency 50 ms", "beacon dropout 3 s", "vehicle gain -20 %")
+# Not in "all": the 50 ms cell taken apart, one direction or one system at a time, and the
+# companion's latency lead (docs/reliability.md, "The 50 ms cell taken apart").
+_JITTER = ("--jitter", "0.01")
+DIAGNOSTIC_CELLS: list[Cell] = [
+    Cell("latency 50 ms, uplink only", ("--spec", "tools/faults/up50.yaml")),
+    Cell("latency 50 ms, downlink only", ("--spec", "tools/faults/down50.yaml")),
+    Cell("latency 50 ms, vehicle downlink only", ("--spec", "tools/faults/down_vehicle50.yaml")),
+    Cell("latency 50 ms, beacon downlink only", ("--spec", "tools/faults/down_ship50.yaml")),
+    Cell("latency 50 ms, downlink only, lead 1", ("--spec", "tools/faults/down50.yaml"), (), ("--latency-lead", "1")),
+    Cell("loss 0% latency 50 ms, lead 0.5", ("--latency", "0.05", *_JITTER), (), ("--latency-lead", "0.5")),
+]
 
 
 def run_landing(
@@ -105,6 +117,7 @@ def run_landing(
             rc = subprocess.call(
                 [py, "-m", "companion.cli", "--connect", f"udp:127.0.0.1:{comp_port}", *law]
                 + ["--quiet", "--summary-json", str(tmp / "summary.json"), "--timeout", str(timeout_s)]
+                + list(cell.companion)
                 + (["--log", str(tmp / "log")] if keep is not None else []),
                 timeout=timeout_s + 30,
                 **quiet,
@@ -202,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--guidance", nargs="+", default=["ppo", "pid-rel"])
-    p.add_argument("--cells", default="all", help="all, or cell names separated by ';'")
+    p.add_argument("--cells", default="all", help="all, or cell names separated by ';' (also the diagnostic cells)")
     p.add_argument("--reduced", action="store_true", help="the CI size: 3 cells, 2 episodes, ppo only")
     p.add_argument("--speedup", type=float, default=10.0)
     p.add_argument("--ship", default="paper")
@@ -220,10 +233,11 @@ def main(argv: list[str] | None = None) -> int:
         cells = CELLS
     else:
         names = [n.strip() for n in args.cells.split(";")]
-        unknown = set(names) - {c.name for c in CELLS}
+        known = CELLS + DIAGNOSTIC_CELLS
+        unknown = set(names) - {c.name for c in known}
         if unknown:
-            p.error(f"unknown cell(s): {sorted(unknown)}; known: {[c.name for c in CELLS]}")
-        cells = [c for c in CELLS if c.name in names]
+            p.error(f"unknown cell(s): {sorted(unknown)}; known: {[c.name for c in known]}")
+        cells = [c for c in known if c.name in names]
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "landings.jsonl"
     keep = args.out / "landings" if args.keep else None

@@ -7,16 +7,21 @@ Cells (``--cells``, separated by ``;``):
 ``clean``             no fault
 ``link:L,P``          a link of L ms each way (observation L ms old, command L ms late)
                       and P % of commands lost
+``obs:L``             the observation L ms old only (a slow downlink)
+``act:L``             the command L ms late only (a slow uplink)
 ``gust:S``            wind gusts of S m/s^2 (the SITL's ``--wind``)
 ====================  ================================================================
+
+``--contact`` ends a landing at contact with the deck within 60 s, as the SITL does,
+instead of at the paper's 0.1 m within 40 s.
 
 The SITL's fault matrix (``tools/fault_matrix.py``) flies the same faults through a
 relay in real MAVLink; this is the cheap offline version a training change is judged by
 first (``docs/training_log.md``).
 
     python -m tools.offline_faults [--guidance ppo pid-rel] [--scenario paper]
-           [--episodes 200] [--cells "clean;link:50,10;link:100,0;gust:0.5"]
-           [--doc docs/training_log.md]
+           [--episodes 200] [--seed 0] [--cells "clean;link:50,10;link:100,0;gust:0.5"]
+           [--contact] [--doc docs/training_log.md]
 
 With ``--doc`` the table goes into that markdown file between
 ``<!-- offline-faults:begin -->`` and ``<!-- offline-faults:end -->``.
@@ -37,6 +42,7 @@ from vsqp_common.files import write_table_between  # noqa: E402
 
 BEGIN, END = "<!-- offline-faults:begin -->", "<!-- offline-faults:end -->"
 DEFAULT_CELLS = "clean;link:50,10;link:100,0;gust:0.5"
+CONTACT = {"landing_height_m": 0.0, "max_episode_s": 60.0}  # the SITL's end of a landing
 
 
 def cell_settings(cell: str) -> dict[str, Any]:
@@ -49,11 +55,14 @@ def cell_settings(cell: str) -> dict[str, Any]:
             latency_ms, loss_pct = (float(x) for x in arg.split(","))
             lat = latency_ms / 1000.0
             return {"obs_delay_s": (lat, lat), "action_delay_s": (lat, lat), "action_loss": (loss_pct / 100,) * 2}
+        if kind in ("obs", "act"):
+            lat = float(arg) / 1000.0
+            return {"obs_delay_s" if kind == "obs" else "action_delay_s": (lat, lat)}
         if kind == "gust":
             return {"gust_m_s2": (float(arg), float(arg))}
     except ValueError:
         pass
-    raise ValueError(f"unknown cell {cell!r}: use clean, link:MS,PCT or gust:S")
+    raise ValueError(f"unknown cell {cell!r}: use clean, link:MS,PCT, obs:MS, act:MS or gust:S")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -63,15 +72,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cells", default=DEFAULT_CELLS, help="cells separated by ';'")
+    p.add_argument("--contact", action="store_true", help="end at contact within 60 s (the SITL's rule)")
     p.add_argument("--doc", type=Path, help="write the table into this markdown file between the markers")
     args = p.parse_args(argv)
     cells = args.cells.split(";")
     try:
-        configs = [scenario_config(args.scenario, env_config(cell_settings(cell))) for cell in cells]
+        ending = CONTACT if args.contact else {}
+        configs = [scenario_config(args.scenario, env_config({**cell_settings(cell), **ending})) for cell in cells]
     except ValueError as exc:
         print(f"offline_faults: {exc}", file=sys.stderr)
         return 2
-    print(f"{args.scenario}, {args.episodes} episodes, seed {args.seed}")
+    print(f"{args.scenario}, {args.episodes} episodes, seed {args.seed}" + (", to contact" if args.contact else ""))
     rows = ["| cell | guidance | success | mean v_rel_z | mean d_xy | mean ttc |", "|---|---|---:|---:|---:|---:|"]
     for cell, cfg in zip(cells, configs, strict=True):
         for law in args.guidance:
