@@ -266,6 +266,7 @@ class Companion:
     IMPACT_WINDOW_S = 1.0  # samples kept for the velocity jump (before the contact)
     SETTLE_S = 0.3  # vehicle seconds of samples after a contact before the impact is judged
     DECK_MATCH_M_S = 0.35  # on the deck: its velocity within this of the beacon's (the beacon's error)
+    FLIGHT_BRAKE_MARGIN = 1.5  # a faster drop than this times the vertical acceleration limit is a contact
 
     def _track_contact(self, now_s: float) -> None:
         """Touchdown from the estimates: the first state at or below the pad; the impact
@@ -300,22 +301,39 @@ class Companion:
     def _judge_impact(self) -> None:
         """The impact from the vehicle's own velocity, where it can be had: on the deck the
         vehicle moves with it, so the drop of its vertical velocity across the contact is
-        its speed relative to the deck, without the beacon's velocity error (which is what
-        the estimate from the relative state carries; against the SITL's ground truth it
-        called 15 % of the fault matrix's touchdowns wrongly). Taken from the largest drop
-        between two consecutive samples around the contact, if the vehicle then moves as
-        the beacon says the deck does (within DECK_MATCH_M_S); otherwise the relative-state
-        estimate stands (``impact_from`` in the summary says which)."""
+        its speed relative to the deck, without the beacon's velocity error (which the
+        estimate from the relative state carries: against the SITL's ground truth it
+        called 14 % of the fault matrix's touchdowns wrongly).
+
+        A drop between consecutive samples is the contact's only if it is faster than
+        flight can brake (FLIGHT_BRAKE_MARGIN times the vertical acceleration limit over
+        the samples' gap). The impact is the velocity before the run of such drops around
+        the largest one minus the velocity after it (a landing gear that gives spreads the
+        contact over samples), if the vehicle then moves as the beacon says the deck does
+        (within DECK_MATCH_M_S). Otherwise the relative-state estimate stands
+        (``impact_from`` in the summary says which)."""
         td = self.touchdown
         if td is None:
             return
-        s = [x for x in self.recent_samples if td.t_s - self.IMPACT_WINDOW_S <= x["t"] <= td.t_s + self.SETTLE_S]
-        drops = [(a["vel_d"] - b["vel_d"], a, b) for a, b in zip(s, s[1:], strict=False)]
-        if not drops:
+        # From IMPACT_WINDOW_S before: a contact seen late (the pad estimate a few cm high,
+        # the autopilot's landed state at 5 Hz) still has its drop in the window.
+        lo, hi = td.t_s - self.IMPACT_WINDOW_S, self.touchdown_at_s + self.SETTLE_S
+        s = [x for x in self.recent_samples if lo <= x["t"] <= hi]
+        brake = self.FLIGHT_BRAKE_MARGIN * float(ACCEL_LIMIT_NED_M_S2[2])
+        drops = [a["vel_d"] - b["vel_d"] for a, b in zip(s, s[1:], strict=False)]
+        hard = [d > brake * (b["t"] - a["t"]) for d, a, b in zip(drops, s, s[1:], strict=False)]
+        if not any(hard):
             return
-        drop, before, after = max(drops, key=lambda d: d[0])
-        if drop > 0 and abs(after["vel_d"] - after["pad_vel_d"]) <= self.DECK_MATCH_M_S:
-            td.v_rel_z, td.v_dz, td.impact_from = drop, abs(before["vel_d"]), "velocity jump"
+        k = max((i for i, h in enumerate(hard) if h), key=lambda i: drops[i])
+        first, last = k, k
+        while first > 0 and hard[first - 1]:
+            first -= 1
+        while last + 1 < len(hard) and hard[last + 1]:
+            last += 1
+        before, after = s[first], s[last + 1]
+        if abs(after["vel_d"] - after["pad_vel_d"]) <= self.DECK_MATCH_M_S:
+            td.v_rel_z, td.v_dz = before["vel_d"] - after["vel_d"], abs(before["vel_d"])
+            td.impact_from = "velocity jump"
 
     def _touchdown_from(self, s: dict[str, float]) -> Touchdown:
         start = self.guidance_start_s if self.guidance_start_s is not None else s["t"]
@@ -577,7 +595,9 @@ class Companion:
 
     def _abort(self, now: float, reason: str) -> None:
         self._say(mavlink.MAV_SEVERITY_CRITICAL, f"Abort: {reason}"[:50])
-        if self.guided_armed() and self._height_over_last_fix() < self.CLIMB_OUT_HEIGHT_M:
+        near_deck = self._height_over_last_fix() < self.CLIMB_OUT_HEIGHT_M
+        airborne = self.landed_state != mavlink.MAV_LANDED_STATE_ON_GROUND
+        if self.guided_armed() and near_deck and airborne and self.supervisor.phase in (Phase.APPROACH, Phase.LANDING):
             # Handed back here, the autopilot's hold (LOITER) keeps its height over the sea,
             # and the deck rose into a vehicle aborted 0.3 m over it at 1.2 m/s (fault matrix).
             self.abort_reason, self.climb_out_since_s = reason, now

@@ -235,7 +235,7 @@ def test_stale_beacon_holds_then_aborts_and_hands_back():
     assert comp.summary()["safety_events"]["hold"] > 0
 
 
-def abort_near_the_deck(pilot_takes_over=False):
+def abort_near_the_deck(pilot_takes_over=False, vehicle_silent=False):
     """A landing that runs past the time limit 0.4 m over the pad: the abort must climb
     clear of the deck before it hands back (the autopilot's LOITER holds height over the
     sea, and a heaving deck rises into it). The test's vehicle flies the velocity targets."""
@@ -255,6 +255,7 @@ def abort_near_the_deck(pilot_takes_over=False):
             if pilot_takes_over and heights[-1] > 1.0:
                 world.mode = 5
                 world.feed(heartbeat(world.mode, world.armed))
+            world.vehicle_alive = not vehicle_silent
         world.step()
         if comp.outcome:
             break
@@ -266,6 +267,15 @@ def test_an_abort_near_the_deck_climbs_clear_before_handing_back():
     assert comp.outcome == "aborted" and "landing took longer" in comp.reason and "climbed out" in comp.reason
     assert heights and heights[-1] >= Companion.CLIMB_OUT_HEIGHT_M and out.modes[-1] == 5  # then LOITER
     assert all(v[1][2] <= -Companion.HOLD_CLIMB_M_S for v in out.velocities[-len(heights) :])  # up at 1 m/s or more
+
+
+def test_a_climb_out_on_a_silent_vehicle_link_hands_back_after_its_time_limit():
+    """No vehicle state after the abort: the companion cannot see the height, so it climbs
+    (the autopilot flies the velocity target on its own state) for CLIMB_OUT_MAX_S, then
+    hands back."""
+    comp, out, heights = abort_near_the_deck(vehicle_silent=True)
+    assert comp.outcome == "aborted" and "climbed out" in comp.reason and out.modes[-1] == 5
+    assert len(heights) * 0.05 == pytest.approx(Companion.CLIMB_OUT_MAX_S, abs=0.15)
 
 
 def test_the_pilot_ends_a_climb_out_at_once():
@@ -580,11 +590,12 @@ def test_approach_hold_keeps_its_height_against_a_steady_push(push_d_m_s2):
     assert fly(PidRel(1, descent_max_m_s=0.0)) > 5.0
 
 
-def land_on_a_rising_deck(beacon_error_m_s, reported_after_contact_m_s=0.0):
-    """The deck rises at 0.3 m/s, the vehicle comes down at 0.15 m/s: 0.45 m/s relative
-    (soft). The beacon's velocity is off by ``beacon_error_m_s`` (its position is right).
-    At contact the vehicle is carried up with the deck; its reported velocity then is
-    the deck's plus ``reported_after_contact_m_s``."""
+def land_on_a_rising_deck(beacon_error_m_s, reported_after_contact_m_s=0.0, descent_m_s=0.15, gear_samples=1):
+    """The deck rises at 0.3 m/s, the vehicle comes down at ``descent_m_s`` (0.15: 0.45 m/s
+    relative, soft). The beacon's velocity is off by ``beacon_error_m_s`` (its position is
+    right). At contact the vehicle is carried up with the deck; its reported velocity
+    then is the deck's plus ``reported_after_contact_m_s``, reached over ``gear_samples``
+    samples (a landing gear that gives)."""
     comp, out = make(approach_height_m=1.0)
     world = World(comp, veh_pos=(0.0, 0.0, -1.0))
     world.start()
@@ -592,10 +603,14 @@ def land_on_a_rising_deck(beacon_error_m_s, reported_after_contact_m_s=0.0):
     assert comp.supervisor.phase == Phase.LANDING
     deck_d, dt = -0.3, 0.05
     world.pad[1] = np.array([0.0, 0.0, deck_d + beacon_error_m_s])  # what the beacon says
+    on_deck_samples = 0
     for _ in range(200):
         world.pad[0] = world.pad[0] + np.array([0.0, 0.0, deck_d * dt])
         on_deck = world.veh[0][2] >= world.pad[0][2]
-        world.veh[1] = np.array([0.0, 0.0, deck_d + reported_after_contact_m_s if on_deck else 0.15])
+        on_deck_samples += on_deck
+        settled = deck_d + reported_after_contact_m_s
+        share = min(on_deck_samples / gear_samples, 1.0)
+        world.veh[1] = np.array([0.0, 0.0, descent_m_s + share * (settled - descent_m_s) if on_deck else descent_m_s])
         world.veh[0] = world.pad[0].copy() if on_deck else world.veh[0] + world.veh[1] * dt
         world.step(dt)
         if comp.outcome:
@@ -610,6 +625,14 @@ def test_impact_is_the_vehicles_own_velocity_jump_not_the_beacons_velocity():
     s = land_on_a_rising_deck(beacon_error_m_s=-0.25)
     assert s["outcome"] == "landed" and s["v_rel_z"] == pytest.approx(0.45, abs=0.03)
     assert s["at_touchdown"]["impact_from"] == "velocity jump" and s["v_dz"] == pytest.approx(0.15, abs=0.03)
+
+
+def test_a_contact_spread_over_two_samples_is_judged_whole():
+    """0.9 m/s relative, the velocity change spread over two samples by the gear: half of
+    it would read as a soft 0.45."""
+    s = land_on_a_rising_deck(beacon_error_m_s=0.0, descent_m_s=0.6, gear_samples=2)
+    assert s["at_touchdown"]["impact_from"] == "velocity jump"
+    assert s["outcome"] == "crashed" and s["v_rel_z"] == pytest.approx(0.9, abs=0.03)
 
 
 def test_impact_falls_back_to_the_relative_state_when_the_vehicle_does_not_move_with_the_deck():
