@@ -99,6 +99,11 @@ class Touchdown:
     impact_from: str = "relative state"  # or "velocity jump" (Companion._judge_impact)
 
 
+def _rel_speed(sample: dict[str, float]) -> float:
+    """A contact sample's vertical speed relative to the pad, as the beacon gives the pad's."""
+    return abs(sample["vel_d"] - sample["pad_vel_d"])
+
+
 class Companion:
     """One landing, from the start-up gates to the summary."""
 
@@ -125,9 +130,7 @@ class Companion:
         self.round_trip = RoundTrip()
         self._timesync_sent_mono = -math.inf
         self.touchdown: Touchdown | None = None
-        self.touchdown_at_s = math.nan  # vehicle time the TOUCHDOWN phase began
-        self.abort_reason = ""
-        self.climb_out_since_s = math.nan
+        self.abort_reason = ""  # the abort a climb-out ends in
         self.outcome: str | None = None
         self.reason = ""
         self.guidance_start_s: float | None = None
@@ -281,8 +284,6 @@ class Companion:
         height = -rel[2]
         sample = {
             "t": now_s,
-            "v_dz": abs(self.vehicle.vel[2]),
-            "v_rel_z": abs(self.vehicle.vel[2] - pad.vel_ned_m_s[2]),
             "d_xy": math.hypot(rel[0], rel[1]),
             "vel_d": float(self.vehicle.vel[2]),
             "pad_vel_d": float(pad.vel_ned_m_s[2]),
@@ -317,7 +318,7 @@ class Companion:
             return
         # From IMPACT_WINDOW_S before: a contact seen late (the pad estimate a few cm high,
         # the autopilot's landed state at 5 Hz) still has its drop in the window.
-        lo, hi = td.t_s - self.IMPACT_WINDOW_S, self.touchdown_at_s + self.SETTLE_S
+        lo, hi = td.t_s - self.IMPACT_WINDOW_S, self.supervisor.phase_since_s + self.SETTLE_S
         s = [x for x in self.recent_samples if lo <= x["t"] <= hi]
         brake = self.FLIGHT_BRAKE_MARGIN * float(ACCEL_LIMIT_NED_M_S2[2])
         drops = [a["vel_d"] - b["vel_d"] for a, b in zip(s, s[1:], strict=False)]
@@ -338,7 +339,7 @@ class Companion:
     def _touchdown_from(self, s: dict[str, float]) -> Touchdown:
         start = self.guidance_start_s if self.guidance_start_s is not None else s["t"]
         ages = self.last_ages
-        return Touchdown(s["t"], s["v_dz"], s["v_rel_z"], s["d_xy"], s["t"] - start, *ages)
+        return Touchdown(s["t"], abs(s["vel_d"]), _rel_speed(s), s["d_xy"], s["t"] - start, *ages)
 
     def guided_armed(self) -> bool:
         return self.mode == GUIDED and self.armed
@@ -397,7 +398,7 @@ class Companion:
             self._climb_out_tick(now)
             return
         if phase == Phase.TOUCHDOWN:
-            if self.touchdown is not None and now < self.touchdown_at_s + self.SETTLE_S:
+            if self.touchdown is not None and now < self.supervisor.phase_since_s + self.SETTLE_S:
                 return  # samples of the vehicle on the deck still coming: they give the impact
             self._judge_impact()
             td = self.touchdown
@@ -415,7 +416,7 @@ class Companion:
             # not a mode loss. The latest sample may already be on the deck (moving with it),
             # so the impact is the hardest of the last CONTACT_WINDOW_S.
             window = [x for x in self.recent_samples if self.recent_samples[-1]["t"] - x["t"] <= self.CONTACT_WINDOW_S]
-            self.touchdown = self._touchdown_from(max(window, key=lambda x: x["v_rel_z"]))
+            self.touchdown = self._touchdown_from(max(window, key=_rel_speed))
         if phase == Phase.LANDING and self.touchdown is not None:
             self._touchdown(now)
             return
@@ -470,19 +471,20 @@ class Companion:
     HOLD_MAX_CLIMB_M_S = 2.5
     HOLD_MAX_SPEED_M_S = 5.0  # the horizontal velocity a hold follows (the pad's, capped)
 
-    def hold_velocity(self, k: Kinematics | None) -> np.ndarray:
+    def hold_velocity(self, k: Kinematics | None, clearance_m: float = HOLD_CLEARANCE_M) -> np.ndarray:
         """The hold on stale data, as a velocity target (NED) for the autopilot's own loop:
         it flies it on its own fresh state, whatever the companion still sees. Horizontally
         it follows the pad's last known velocity (zero with no fix); vertically it stops,
-        and within HOLD_CLEARANCE_M of the pad's last fix it climbs at HOLD_CLIMB_M_S plus
-        the deck's rise at that fix, so a heaving deck cannot rise into it."""
+        and within ``clearance_m`` of the pad's last fix it climbs at HOLD_CLIMB_M_S plus
+        the deck's rise at that fix, so a heaving deck cannot rise into it. The climb-out
+        flies it with CLIMB_OUT_HEIGHT_M."""
         target = np.zeros(3)
         last_pad = self.ship.last
         if last_pad is None:
             return target
         target[:2] = np.clip(last_pad.vel_ned_m_s[:2], -self.HOLD_MAX_SPEED_M_S, self.HOLD_MAX_SPEED_M_S)
         vehicle_d = k.vehicle_pos_ned_m[0, 2] if k is not None else self.vehicle.pos[2]
-        if not math.isfinite(vehicle_d) or last_pad.pos_ned_m[2] - vehicle_d < self.HOLD_CLEARANCE_M:
+        if not math.isfinite(vehicle_d) or last_pad.pos_ned_m[2] - vehicle_d < clearance_m:
             rise = max(0.0, -float(last_pad.vel_ned_m_s[2]))
             target[2] = -min(self.HOLD_CLIMB_M_S + rise, self.HOLD_MAX_CLIMB_M_S)
         return target
@@ -581,7 +583,6 @@ class Companion:
         td = self.touchdown
         self._send(np.zeros(3), now)  # an acceleration target persists: cancel it first
         self.supervisor.enter(Phase.TOUCHDOWN, now)
-        self.touchdown_at_s = now
         self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
         self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: touchdown, d_xy {td.d_xy:.2f} m")
         self.commanding = False
@@ -600,7 +601,7 @@ class Companion:
         if self.guided_armed() and near_deck and airborne and self.supervisor.phase in (Phase.APPROACH, Phase.LANDING):
             # Handed back here, the autopilot's hold (LOITER) keeps its height over the sea,
             # and the deck rose into a vehicle aborted 0.3 m over it at 1.2 m/s (fault matrix).
-            self.abort_reason, self.climb_out_since_s = reason, now
+            self.abort_reason = reason
             self.supervisor.enter(Phase.CLIMB_OUT, now)
             self._climb_out_tick(now)
             return
@@ -628,13 +629,10 @@ class Companion:
             self._finish("aborted", f"{self.abort_reason}; vehicle left GUIDED during the climb-out")
             return
         height = self._height_over_last_fix()
-        if height >= self.CLIMB_OUT_HEIGHT_M or now - self.climb_out_since_s >= self.CLIMB_OUT_MAX_S:
+        if height >= self.CLIMB_OUT_HEIGHT_M or now - self.supervisor.phase_since_s >= self.CLIMB_OUT_MAX_S:
             self._hand_back(now, f"{self.abort_reason}; climbed out to {height:.1f} m over the deck")
             return
-        target = self.hold_velocity(None)
-        rise = max(0.0, -float(self.ship.last.vel_ned_m_s[2])) if self.ship.last is not None else 0.0
-        target[2] = -min(self.HOLD_CLIMB_M_S + rise, self.HOLD_MAX_CLIMB_M_S)
-        self._send_velocity(target, now)
+        self._send_velocity(self.hold_velocity(None, clearance_m=self.CLIMB_OUT_HEIGHT_M), now)
 
     def _finish(self, outcome: str, reason: str) -> None:
         self.outcome = outcome

@@ -91,8 +91,7 @@ class Supervisor:
         self.approach_floor_m = approach_height_m - self.limits.approach_max_drop_m
         self.phase = Phase.GATES
         self.stale_since_s: float | None = None
-        self.landing_since_s: float | None = None
-        self.approach_since_s: float | None = None
+        self.phase_since_s: float | None = None  # vehicle time the phase began
         self.events: dict[str, int] = {
             "hold": 0,
             "abort": 0,
@@ -107,10 +106,7 @@ class Supervisor:
 
     def enter(self, phase: Phase, now_s: float) -> None:
         self.phase = phase
-        if phase == Phase.LANDING:
-            self.landing_since_s = now_s
-        if phase == Phase.APPROACH:
-            self.approach_since_s = now_s
+        self.phase_since_s = now_s
 
     def stale_limits(self, rel_pos_ned_m=None) -> tuple[float, float]:
         """The vehicle's and the beacon's stale limits at this height over the pad
@@ -168,12 +164,12 @@ class Supervisor:
                     Verdict.ABORT,
                     f"approach {-rel_pos_ned_m[2]:.1f} m over the pad, below its {self.approach_floor_m:g} m floor",
                 )
-            if self.approach_since_s is not None and now_s - self.approach_since_s > lim.approach_time_limit_s:
+            if self.phase_since_s is not None and now_s - self.phase_since_s > lim.approach_time_limit_s:
                 self.events["approach"] += 1
                 self.events["abort"] += 1
                 return Check(Verdict.ABORT, f"approach not settled in {lim.approach_time_limit_s:.0f} s")
-        if self.phase == Phase.LANDING and self.landing_since_s is not None:
-            if now_s - self.landing_since_s > lim.time_limit_s:
+        if self.phase == Phase.LANDING and self.phase_since_s is not None:
+            if now_s - self.phase_since_s > lim.time_limit_s:
                 self.events["time_limit"] += 1
                 self.events["abort"] += 1
                 return Check(Verdict.ABORT, f"landing took longer than {lim.time_limit_s:.0f} s")
