@@ -27,8 +27,8 @@ from companion.observation import ACCEL_LIMIT_NED_M_S2
 from companion.supervisor import Limits, Phase, Supervisor, Verdict
 
 mavlink = mavutil.mavlink
-GUIDED = 4
 COPTER_MODES = {name: number for number, name in mavutil.mode_mapping_acm.items()}
+GUIDED = COPTER_MODES["GUIDED"]  # ArduPilot Copter's custom mode number, from pymavlink's table
 GUID_TIMEOUT = "GUID_TIMEOUT"  # ArduPilot Copter: seconds a guided velocity/acceleration target lasts
 # Streams the companion needs and the rates it asks for (Hz).
 STREAMS_HZ = {
