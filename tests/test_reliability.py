@@ -102,7 +102,7 @@ def test_every_matrix_cell_passes_options_its_tools_accept(cell):
 def test_reduced_fault_matrix(tmp_path):
     doc = tmp_path / "reliability.md"
     doc.write_text("# R\n\nbefore\n<!-- fault-matrix:begin -->\nSTALE-TABLE\n<!-- fault-matrix:end -->\nafter\n")
-    assert fault_matrix.main(["--reduced", "--jobs", "1", "--out", str(tmp_path / "fm"), "--doc", str(doc)]) == 0
+    assert fault_matrix.main(["--reduced", "--speedup", "10", "--jobs", "1", "--out", str(tmp_path / "fm"), "--doc", str(doc)]) == 0
     rows = [json.loads(line) for line in (tmp_path / "fm" / "landings.jsonl").read_text().splitlines()]
     assert len(rows) == 6 and {r["cell"] for r in rows} == set(fault_matrix.REDUCED)
     assert all(r["companion_rc"] in (0, 1) for r in rows)  # a result each time, never a crash
@@ -114,6 +114,7 @@ def test_reduced_fault_matrix(tmp_path):
             assert r["relay"]["down_ship"]["dropped_silent"] > 0 and r["holds"] > 0  # it held while blind
     text = doc.read_text()
     assert "before" in text and "after" in text and "STALE-TABLE" not in text and "| beacon dropout 3 s | ppo |" in text
+    assert all(r["round_trip_s"] > 0 for r in rows) and text.count(" ms |") >= 3  # the loop's own delay, per cell
     # resumable: a second run flies nothing new
     assert fault_matrix.main(["--reduced", "--out", str(tmp_path / "fm")]) == 0
     assert len((tmp_path / "fm" / "landings.jsonl").read_text().splitlines()) == 6

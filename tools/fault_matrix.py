@@ -1,8 +1,8 @@
 """The fault matrix: landings over the SITL through the fault relay, per fault cell.
 
     python -m tools.fault_matrix [--episodes 20] [--guidance ppo pid-rel] [--cells all]
-        [--speedup 10] [--jobs 2] [--out runs/fault_matrix] [--doc docs/reliability.md]
-    python -m tools.fault_matrix --reduced     # the CI size: 3 cells, 2 episodes, ppo
+        [--speedup 1] [--jobs 8] [--out runs/fault_matrix] [--doc docs/reliability.md]
+    python -m tools.fault_matrix --reduced --speedup 10    # the CI size: 3 cells, 2 episodes, ppo
 
 Each landing is three processes on loopback: the SITL (``--report-json``: the ground
 truth of every touchdown), ``tools.fault_relay`` with the cell's faults, and
@@ -17,7 +17,13 @@ aborts (the companion gave up: hold, abort, hand-back), unsafe touchdowns (> 0.5
 of those in GUIDED the blind descents (the companion's last command was guidance built
 on data older than the stale limits, or it never saw the contact coming) and those in a
 hold (it knew its data were stale and held, and the deck still rose into the vehicle),
-and non-finite setpoints the SITL received.
+and non-finite setpoints the SITL received, and the loop's median TIMESYNC round trip.
+
+Real time (``--speedup 1``) is the default: a speed-up stretches every wall-clock delay
+of the three processes by its factor (at 10 the loop's round trip was 16-21 ms of vehicle
+time instead of 5, and a vehicle state at contact up to 0.1 s old), which cost the clean
+cell 10-25 points. Real-time landings leave the CPU mostly idle, so several fly at once
+(``--jobs``); the round-trip column shows whether the machine kept up.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from statistics import mean
+from statistics import mean, median
 
 from companion.supervisor import Limits
 from tools.demo import REPO, free_port
@@ -163,6 +169,7 @@ def run_landing(
         "aborted": summary.get("outcome") == "aborted",
         "holds": summary.get("safety_events", {}).get("hold", 0),
         "nonfinite_setpoints": truth.get("counters", {}).get("nonfinite_setpoints", 0),
+        "round_trip_s": summary.get("round_trip_s"),  # TIMESYNC, vehicle seconds: the loop's own delay
         "relay": relay_stats,
         "wall_s": wall,
     }
@@ -192,8 +199,8 @@ def _in_hold(summary: dict) -> bool:
 def table(rows: list[dict], cells: list[Cell], laws: list[str]) -> list[str]:
     lines = [
         "| cell | guidance | n | success | mean v_rel_z | max v_rel_z | aborts | unsafe | unsafe, blind descent "
-        "| unsafe, in a hold | non-finite sent |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| unsafe, in a hold | non-finite sent | loop round trip |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for cell in cells:
         for law in laws:
@@ -201,12 +208,14 @@ def table(rows: list[dict], cells: list[Cell], laws: list[str]) -> list[str]:
             if not rs:
                 continue
             v = [r["v_rel_z"] for r in rs if r["v_rel_z"] is not None]
+            rtt = [r["round_trip_s"] for r in rs if r.get("round_trip_s") is not None]
             lines.append(
                 f"| {cell.name} | {law} | {len(rs)} | {sum(r['success'] for r in rs) / len(rs):.0%} | "
                 + (f"{mean(v):.2f} | {max(v):.2f}" if v else "- | -")
                 + f" | {sum(r['aborted'] for r in rs)} | {sum(r['unsafe'] for r in rs)} "
                 f"| {sum(r['blind'] for r in rs)} | {sum(r.get('unsafe_in_hold', 0) for r in rs)} "
-                f"| {sum(r['nonfinite_setpoints'] for r in rs)} |"
+                f"| {sum(r['nonfinite_setpoints'] for r in rs)} "
+                + (f"| {1000 * median(rtt):.0f} ms |" if rtt else "| - |")
             )
     return lines
 
@@ -217,11 +226,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--guidance", nargs="+", default=["ppo", "pid-rel"])
     p.add_argument("--cells", default="all", help="all, or cell names separated by ';' (also the diagnostic cells)")
     p.add_argument("--reduced", action="store_true", help="the CI size: 3 cells, 2 episodes, ppo only")
-    p.add_argument("--speedup", type=float, default=10.0)
+    p.add_argument("--speedup", type=float, default=1.0, help="SITL speed-up (1: real time, as in flight)")
     p.add_argument("--ship", default="paper")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--timeout", type=float, default=120.0, help="wall seconds per landing")
+    p.add_argument("--jobs", type=int, default=8, help="landings flown at once")
+    p.add_argument("--timeout", type=float, default=240.0, help="wall seconds per landing")
     p.add_argument("--out", type=Path, default=REPO / "runs" / "fault_matrix")
     p.add_argument("--keep", action="store_true", help="keep each landing's files under OUT/landings/")
     p.add_argument("--doc", type=Path, help="write the table into this markdown file between the markers")
