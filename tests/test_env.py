@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import training
-from companion.observation import accel_to_action
+from companion.observation import accel_to_action, action_to_accel
 from training.env import (
     EnvConfig,
     LandingCore,
@@ -256,7 +256,7 @@ def test_the_policy_law_sees_what_the_env_observes(layout, delay):
     """PpoGuidance builds its observation from what guidance is shown plus its own memory
     of the commands it gave; for every layout that is the env's observation, step by step."""
     from companion.guidance import PpoGuidance
-    from companion.observation import action_to_accel, get_layout
+    from companion.observation import get_layout
     from companion.policy import Policy
 
     size, rng = get_layout(layout).size, np.random.default_rng(2)
@@ -333,3 +333,25 @@ def test_link_ranges_are_checked():
     with pytest.raises(ValueError, match="action_loss"):
         EnvConfig(action_loss=(-0.1, 0.2))
     assert env_config({"obs_delay_s": [0.0, 0.1]}).obs_delay_s == (0.0, 0.1)
+
+
+def test_with_physics_substeps_a_command_delay_is_a_transport_delay():
+    """At 10 physics steps per guidance step, a 30 ms delay flies the previous command for
+    3 physics steps and the new one for 7, as a SITL holding the last setpoint does."""
+    from sitl.vehicle import VehicleBatch
+
+    cfg = EnvConfig(ship="paper", physics_substeps=10, action_delay_s=(0.03, 0.03))
+    core = LandingCore(1, cfg, seeds=[5])
+    core.reset_envs(np.array([0]))
+    twin = VehicleBatch(1, cfg.model_order, cfg.dt_s / 10)
+    twin.state = core.vehicle.state.copy()
+    previous = np.zeros((1, 3))
+    for action in LINK_ACTIONS[:15]:
+        core.step(action[None])
+        command = action_to_accel(action[None])
+        for i in range(10):
+            twin.step(previous if i < 3 else command)
+        previous = command
+        np.testing.assert_allclose(core.vehicle.state, twin.state, atol=1e-12)
+    averaged = EnvConfig(ship="paper", physics_substeps=1, action_delay_s=(0.03, 0.03))
+    assert not np.allclose(_flown(averaged, LINK_ACTIONS)[1], _flown(cfg, LINK_ACTIONS)[1], atol=1e-4)

@@ -155,3 +155,18 @@ def test_offline_faults_one_direction_and_to_contact(capsys):
     contact_end, ttc_contact = mean_ttc("--contact")
     assert "to contact" in contact_end and "to contact" not in paper_end
     assert ttc_contact > ttc_paper  # the same episodes, flown on from 0.1 m down to the deck
+
+
+def test_offline_faults_as_the_sitl_flies(capsys):
+    """--sitl flies Eq. 1's model at 100 Hz to contact: a 50 ms command delay then lands
+    the same episodes differently from the step-averaged delay of --contact."""
+    from tools import offline_faults
+
+    assert offline_faults.SITL["physics_substeps"] == 10 and offline_faults.SITL["model_order"] == 6
+    outs = []
+    for flag in ("--contact", "--sitl"):
+        args = ["--guidance", "pid-rel", "--episodes", "6", "--cells", "act:50", flag]
+        assert offline_faults.main(args) == 0
+        outs.append(capsys.readouterr().out)
+    assert "as the SITL" in outs[1] and "as the SITL" not in outs[0]
+    assert outs[0].splitlines()[-1] != outs[1].splitlines()[-1]

@@ -102,7 +102,8 @@ def test_every_matrix_cell_passes_options_its_tools_accept(cell):
 def test_reduced_fault_matrix(tmp_path):
     doc = tmp_path / "reliability.md"
     doc.write_text("# R\n\nbefore\n<!-- fault-matrix:begin -->\nSTALE-TABLE\n<!-- fault-matrix:end -->\nafter\n")
-    assert fault_matrix.main(["--reduced", "--speedup", "10", "--jobs", "1", "--out", str(tmp_path / "fm"), "--doc", str(doc)]) == 0
+    args = ["--reduced", "--speedup", "10", "--jobs", "1", "--out", str(tmp_path / "fm"), "--doc", str(doc)]
+    assert fault_matrix.main(args) == 0
     rows = [json.loads(line) for line in (tmp_path / "fm" / "landings.jsonl").read_text().splitlines()]
     assert len(rows) == 6 and {r["cell"] for r in rows} == set(fault_matrix.REDUCED)
     assert all(r["companion_rc"] in (0, 1) for r in rows)  # a result each time, never a crash

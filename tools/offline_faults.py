@@ -13,7 +13,9 @@ Cells (``--cells``, separated by ``;``):
 ====================  ================================================================
 
 ``--contact`` ends a landing at contact with the deck within 60 s, as the SITL does,
-instead of at the paper's 0.1 m within 40 s.
+instead of at the paper's 0.1 m within 40 s. ``--sitl`` also flies the vehicle as the
+SITL does: Eq. 1's 6th-order model at 100 Hz, so a command delay is a transport delay
+(the previous command until the new one arrives) instead of the step's average.
 
 The SITL's fault matrix (``tools/fault_matrix.py``) flies the same faults through a
 relay in real MAVLink; this is the cheap offline version a training change is judged by
@@ -21,7 +23,7 @@ first (``docs/training_log.md``).
 
     python -m tools.offline_faults [--guidance ppo pid-rel] [--scenario paper]
            [--episodes 200] [--seed 0] [--cells "clean;link:50,10;link:100,0;gust:0.5"]
-           [--contact] [--doc docs/training_log.md]
+           [--contact | --sitl] [--doc docs/training_log.md]
 
 With ``--doc`` the table goes into that markdown file between
 ``<!-- offline-faults:begin -->`` and ``<!-- offline-faults:end -->``.
@@ -43,6 +45,7 @@ from vsqp_common.files import write_table_between  # noqa: E402
 BEGIN, END = "<!-- offline-faults:begin -->", "<!-- offline-faults:end -->"
 DEFAULT_CELLS = "clean;link:50,10;link:100,0;gust:0.5"
 CONTACT = {"landing_height_m": 0.0, "max_episode_s": 60.0}  # the SITL's end of a landing
+SITL = {**CONTACT, "model_order": 6, "physics_substeps": 10}  # and its vehicle model and physics rate
 
 
 def cell_settings(cell: str) -> dict[str, Any]:
@@ -73,16 +76,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cells", default=DEFAULT_CELLS, help="cells separated by ';'")
     p.add_argument("--contact", action="store_true", help="end at contact within 60 s (the SITL's rule)")
+    p.add_argument("--sitl", action="store_true", help="--contact, and the SITL's vehicle model and physics rate")
     p.add_argument("--doc", type=Path, help="write the table into this markdown file between the markers")
     args = p.parse_args(argv)
     cells = args.cells.split(";")
     try:
-        ending = CONTACT if args.contact else {}
+        ending = SITL if args.sitl else CONTACT if args.contact else {}
         configs = [scenario_config(args.scenario, env_config({**cell_settings(cell), **ending})) for cell in cells]
     except ValueError as exc:
         print(f"offline_faults: {exc}", file=sys.stderr)
         return 2
-    print(f"{args.scenario}, {args.episodes} episodes, seed {args.seed}" + (", to contact" if args.contact else ""))
+    how = ", as the SITL" if args.sitl else ", to contact" if args.contact else ""
+    print(f"{args.scenario}, {args.episodes} episodes, seed {args.seed}{how}")
     rows = ["| cell | guidance | success | mean v_rel_z | mean d_xy | mean ttc |", "|---|---|---:|---:|---:|---:|"]
     for cell, cfg in zip(cells, configs, strict=True):
         for law in args.guidance:

@@ -135,6 +135,9 @@ class EnvConfig:
     model_order: int = 4
     dt_s: float = 0.1
     physics_substeps: int = 1
+    """Vehicle-model steps per guidance step. Above 1 the command delay is a transport
+    delay at that resolution (the SITL's: the old command until the new one arrives);
+    at 1 the vehicle flies the delayed command averaged over the step."""
     max_episode_s: float = 40.0
     start_height_m: float = 10.0
     start_pos_spread_m: float = 1.0
@@ -236,7 +239,7 @@ class LandingCore:
         self.returns = np.zeros(self.n)
         self.dist = np.zeros((4, self.n))  # training.rewards.distances of the last step
         self.gain = np.ones(self.n)  # per-episode vehicle-model perturbations
-        self.lag_alpha = np.ones(self.n)  # first-order lag factor dt / (tau + dt); 1 = no lag
+        self.lag_alpha = np.ones(self.n)  # first-order lag factor per physics step, dt / (tau + dt); 1 = no lag
         self.command = np.zeros((self.n, 3))  # the lagged command
         self.obs = np.zeros((self.n, self.layout.size), dtype=np.float32)
         # Link faults (cfg.link_randomised): histories, newest first, and per-slot weights over them.
@@ -245,6 +248,7 @@ class LandingCore:
         self.cmd_hist = np.zeros((hist, self.n, 3))  # commands as sent
         self.obs_weights = np.zeros((hist, self.n))
         self.cmd_weights = np.zeros((hist, self.n))
+        self.cmd_delay_steps = np.zeros(self.n)  # the command's transport delay, in guidance steps
         self.obs_weights[0] = self.cmd_weights[0] = 1.0
         self.loss_p = np.zeros(self.n)
         self.gust_std = np.zeros(self.n)
@@ -296,14 +300,16 @@ class LandingCore:
         u = 2.0 * draws[:, n_ship : n_ship + 9] - 1.0
         self.gain[index] = 1.0 + cfg.model_gain_spread * (2.0 * draws[:, n_ship + 9] - 1.0)
         tau = cfg.model_lag_max_s * draws[:, n_ship + 10]
-        self.lag_alpha[index] = cfg.dt_s / (tau + cfg.dt_s)
+        dt_physics = cfg.dt_s / cfg.physics_substeps
+        self.lag_alpha[index] = dt_physics / (tau + dt_physics)
         self.command[index] = 0.0
         if self.sent is not None:
             self.sent[index] = 0.0
         if n_link:
             link = draws[:, n_ship + 11 :]
             self.obs_weights[:, index] = _delay_weights(_uniform(cfg.obs_delay_s, link[:, 0]) / cfg.dt_s)
-            self.cmd_weights[:, index] = _delay_weights(_uniform(cfg.action_delay_s, link[:, 1]) / cfg.dt_s)
+            self.cmd_delay_steps[index] = _uniform(cfg.action_delay_s, link[:, 1]) / cfg.dt_s
+            self.cmd_weights[:, index] = _delay_weights(self.cmd_delay_steps[index])
             self.loss_p[index] = _uniform(cfg.action_loss, link[:, 2])
             self.gust_std[index] = _uniform(cfg.gust_m_s2, link[:, 3])
             self.cmd_hist[:, index] = 0.0
@@ -364,15 +370,23 @@ class LandingCore:
         self.gust += -self.gust * dt / tau + self.gust_std[:, None] * np.sqrt(2 * dt / tau) * noise
         return self.gust
 
-    def _link_command(self, accel_des: np.ndarray) -> np.ndarray:
-        """The command the vehicle flies this step: lost ones replaced by the previous,
-        then shifted by the slot's delay (averaged over the step)."""
+    def _link_commands(self, accel_des: np.ndarray) -> np.ndarray:
+        """The commands the vehicle flies over this step's physics steps ``(substeps, n, 3)``:
+        lost ones replaced by the previous, then shifted by the slot's delay. With one
+        physics step, the delayed command averaged over the step; with more, at each
+        physics step's middle the newest command that has arrived."""
         self.cmd_hist[1:] = self.cmd_hist[:-1]
         self.cmd_hist[0] = accel_des
         if self.cfg.action_loss[1] > 0:
             lost = np.array([rng.random() for rng in self.rngs]) < self.loss_p
             self.cmd_hist[0, lost] = self.cmd_hist[1, lost]
-        return np.einsum("hn,hnc->nc", self.cmd_weights, self.cmd_hist)
+        substeps = self.cfg.physics_substeps
+        if substeps == 1:
+            return np.einsum("hn,hnc->nc", self.cmd_weights, self.cmd_hist)[None]
+        middles = (np.arange(substeps) + 0.5) / substeps  # in guidance steps after this one's start
+        back = np.ceil(self.cmd_delay_steps[None, :] - middles[:, None])  # steps back the newest arrived one was sent
+        back = np.clip(back, 0, MAX_DELAY_STEPS).astype(np.intp)
+        return self.cmd_hist[back, np.arange(self.n)[None, :]]
 
     def pad_seen(self) -> PadState:
         """The pad as the policy observes it (``pad_observation``)."""
@@ -393,17 +407,18 @@ class LandingCore:
         if self.sent is not None:
             self.sent[:, 1:] = self.sent[:, :-1]
             self.sent[:, 0] = accel_des
-        if cfg.link_randomised:
-            accel_des = self._link_command(accel_des)
-        if cfg.model_lag_max_s > 0:
-            self.command += self.lag_alpha[:, None] * (accel_des - self.command)
-            accel_des = self.command
-        gain = self.gain if cfg.model_gain_spread > 0 else None
-        if cfg.gust_m_s2[1] > 0:
-            accel_des = accel_des * self.gain[:, None] + self._gusts()
-            gain = None
-        for _ in range(cfg.physics_substeps):
-            self.vehicle.step(accel_des, input_gain=gain)
+        commands = self._link_commands(accel_des) if cfg.link_randomised else accel_des[None]
+        gust = self._gusts() if cfg.gust_m_s2[1] > 0 else None
+        for i in range(cfg.physics_substeps):
+            u = commands[min(i, len(commands) - 1)]
+            if cfg.model_lag_max_s > 0:
+                self.command += self.lag_alpha[:, None] * (u - self.command)
+                u = self.command
+            gain = self.gain if cfg.model_gain_spread > 0 else None
+            if gust is not None:
+                u = u * self.gain[:, None] + gust
+                gain = None
+            self.vehicle.step(u, input_gain=gain)
         pad = self.pad = self.ship.advance(cfg.dt_s)
         if self.heave_lags.size:
             self.heave_buf[1:] = self.heave_buf[:-1]
