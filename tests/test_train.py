@@ -132,6 +132,50 @@ def test_resume_widens_to_a_longer_layout_acting_as_before(trained, tmp_path, la
         train.run(train.load_train_config(cfg_path), tmp_path / "narrow", resume=out / "model.zip", progress_bar=False)
 
 
+def test_resume_from_the_shipped_policy_file(tmp_path):
+    """A policy file has no critic: the model takes the file's actor and normalisation
+    (the same actions), a new critic learns alone first (the actor unchanged), then both
+    train. A file whose layout or network the config does not match is refused."""
+    from dataclasses import asdict, replace
+
+    from companion.policy import SHIPPED_POLICY
+    from training.env import make_vec_env
+
+    shipped = load_policy(SHIPPED_POLICY)
+    cfg_dict = {
+        **TINY,
+        "env": {**TINY["env"], "observation": shipped.layout},
+        "run": {**TINY["run"], "total_timesteps": 512, "stages": [], "critic_warmup_steps": 1024},
+    }
+    cfg_path = tmp_path / "fine.yaml"
+    cfg_path.write_text(yaml.safe_dump(cfg_dict))
+    cfg = train.load_train_config(cfg_path)
+    venv = make_vec_env(16, **asdict(cfg.env))
+    cold = replace(cfg, run=replace(cfg.run, critic_warmup_steps=0))
+    model, vec = train.from_policy_file(SHIPPED_POLICY, venv, cold, tmp_path / "m")
+    obs = np.random.default_rng(4).normal(scale=2.0, size=(500, venv.observation_space.shape[0])).astype(np.float32)
+    sb3, _ = model.predict(vec.normalize_obs(obs), deterministic=True)
+    np.testing.assert_allclose(sb3, shipped.act(obs), atol=1e-5)  # the file's actor and normalisation
+    critic = model.policy.value_net.weight.detach().clone()
+    model, vec = train.from_policy_file(SHIPPED_POLICY, venv, cfg, tmp_path / "m")
+    actor = [m for m in model.policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [model.policy.action_net]
+    for lin, w in zip(actor, shipped.weights, strict=True):
+        np.testing.assert_allclose(lin.weight.detach().numpy(), w, atol=1e-7)  # frozen through the warm-up
+    assert not np.allclose(model.policy.value_net.weight.detach(), critic)  # while the critic learnt
+    assert model.num_timesteps >= 1024 and model.policy.log_std.requires_grad
+    out = tmp_path / "fine"
+    argv = ["--config", str(cfg_path), "--out", str(out), "--resume", str(SHIPPED_POLICY), "--no-progress"]
+    assert train.main(argv) == 0
+    tuned = load_policy(out / "policy.npz")
+    assert tuned.layout == shipped.layout and not np.allclose(tuned.weights[0], shipped.weights[0])  # it trained on
+    assert json.loads((out / "eval.json").read_text())["steps"] >= 1024 + 512
+    cfg_path.write_text(yaml.safe_dump({**cfg_dict, "env": TINY["env"]}))
+    assert train.main(argv) == 2  # deck12 config, deckhistcmd26 file
+    cfg_path.write_text(yaml.safe_dump({**cfg_dict, "ppo": {**TINY["ppo"], "net_arch": [32, 32]}}))
+    with pytest.raises(train.ConfigError, match="network"):
+        train.run(train.load_train_config(cfg_path), tmp_path / "x", resume=SHIPPED_POLICY, progress_bar=False)
+
+
 def test_training_is_seeded(trained, tmp_path):
     cfg_path, out = trained
     again = tmp_path / "again"

@@ -20,6 +20,12 @@ model's (each layout extends the one before, ``companion.observation``), the mod
 *widened*: a fresh PPO of the config whose networks are the old ones, with zero weights
 on the new inputs, so it starts out acting exactly as the old policy; the new inputs'
 normalisation is measured on the env (:func:`widen`).
+
+``--resume`` also takes a policy file (``.npz``, e.g. the shipped
+``companion/policies/default.npz``), which holds the actor and its observation
+normalisation but no critic: the model gets the file's actor and a fresh critic, which
+learns alone for ``run.critic_warmup_steps`` (the actor frozen) before both train
+(:func:`from_policy_file`). A fresh clone can so fine-tune the shipped policy.
 """
 
 from __future__ import annotations
@@ -118,6 +124,7 @@ class RunConfig:
     eval_scenarios: tuple[str, ...] = ("paper",)
     eval_seed: int = 1_000_000  # evaluation episodes never share seeds with training
     stages: tuple[Stage, ...] = ()  # curriculum after the first stage (see Stage)
+    critic_warmup_steps: int = 1_000_000  # resuming from a policy file: env steps the new critic learns alone
 
 
 @dataclass(frozen=True)
@@ -267,6 +274,51 @@ def _new_model(vec, cfg: TrainConfig, out: Path):
     )
 
 
+POLICY_FILE_RMS_COUNT = 1e7  # weight of a policy file's normalisation against new samples (a long run's)
+
+
+def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
+    """A fresh model and normalisation for ``venv`` whose actor and observation
+    normalisation are the policy file's, so it acts exactly as the file does, and whose
+    critic has learnt alone (the actor frozen) for ``cfg.run.critic_warmup_steps``."""
+    import torch
+
+    from companion.policy import PolicyFileError, load_policy
+
+    try:
+        policy = load_policy(path)
+    except PolicyFileError as exc:
+        raise ConfigError(str(exc)) from None
+    hidden = tuple(w.shape[0] for w in policy.weights[:-1])
+    if policy.layout != cfg.env.observation:
+        raise ConfigError(f"{path}: layout {policy.layout}, the config's env.observation is {cfg.env.observation}")
+    if hidden != tuple(cfg.ppo.net_arch) or policy.activation != cfg.ppo.activation:
+        raise ConfigError(
+            f"{path}: a {policy.activation} network {list(hidden)}, the config's ppo is "
+            f"{cfg.ppo.activation} {list(cfg.ppo.net_arch)}"
+        )
+    vec = _new_normalisation(venv, cfg.ppo)
+    if not vec.norm_obs or (policy.obs_clip, policy.obs_eps) != (float(vec.clip_obs), float(vec.epsilon)):
+        raise ConfigError(f"{path}: its observation clip and epsilon differ from the config's ppo normalisation")
+    rms = vec.obs_rms
+    rms.mean[:], rms.var[:], rms.count = policy.obs_mean, policy.obs_var, POLICY_FILE_RMS_COUNT
+    model = _new_model(vec, cfg, out)
+    actor = [m for m in model.policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [model.policy.action_net]
+    with torch.no_grad():
+        for lin, w, b in zip(actor, policy.weights, policy.biases, strict=True):
+            lin.weight.copy_(torch.as_tensor(w))
+            lin.bias.copy_(torch.as_tensor(b))
+    frozen = [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters()]
+    frozen.append(model.policy.log_std)
+    if cfg.run.critic_warmup_steps > 0:
+        for param in frozen:
+            param.requires_grad_(False)
+        model.learn(total_timesteps=cfg.run.critic_warmup_steps, tb_log_name="critic_warmup")
+        for param in frozen:
+            param.requires_grad_(True)
+    return model, vec
+
+
 WIDEN_SAMPLE_STEPS = 50  # env steps (times n_envs) that measure the new inputs' normalisation
 
 
@@ -328,7 +380,10 @@ def run(
     ppo = cfg.ppo
     venv = make_vec_env(ppo.n_envs, **asdict(cfg.env))
     venv.seed(cfg.run.seed)
-    if resume is not None:
+    if resume is not None and resume.suffix == ".npz":
+        print(f"from the policy file {resume}: a new critic learns {cfg.run.critic_warmup_steps:,} steps alone")
+        model, vec = from_policy_file(resume, venv, cfg, out)
+    elif resume is not None:
         with normalisation_stats(resume).open("rb") as f:
             old_vec = pickle.load(f)  # VecNormalize.load's first half; set_venv (which checks the shape) is its second
         old_size, new_size = old_vec.observation_space.shape[0], venv.observation_space.shape[0]
@@ -397,7 +452,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="vsqp-train", description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, required=True, help="YAML with env, ppo, run blocks")
     parser.add_argument("--out", type=Path, help="run directory (default runs/<config name>)")
-    parser.add_argument("--resume", type=Path, help="checkpoint model zip to continue from")
+    parser.add_argument("--resume", type=Path, help="checkpoint model zip, or a policy file (.npz), to continue from")
     parser.add_argument("--total-timesteps", type=int, help="override run.total_timesteps")
     parser.add_argument("--seed", type=int, help="override run.seed")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -411,7 +466,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vsqp-train: {exc}", file=sys.stderr)
         return 2
     out = args.out or Path("runs") / args.config.stem
-    if args.resume is not None:
+    if args.resume is not None and args.resume.suffix != ".npz":
         try:
             normalisation_stats(args.resume)
         except ConfigError as exc:
