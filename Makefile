@@ -54,7 +54,7 @@ results: $(STAMP) data
 
 # Reliability: the fault matrix (SITL + fault relay + companion, docs/reliability.md) and the MAVLink fuzzer.
 fault-matrix: $(STAMP)
-	$(PY) -m tools.fault_matrix --episodes 20 --jobs 1 --out runs/fault_matrix --doc docs/reliability.md
+	$(PY) -m tools.fault_matrix --episodes 20 --out runs/fault_matrix --doc docs/reliability.md
 
 fuzz: $(STAMP)
 	$(PY) -m tools.fuzz --packets 20000 --json runs/fuzz.json

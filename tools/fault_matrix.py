@@ -88,6 +88,8 @@ DIAGNOSTIC_CELLS: list[Cell] = [
     Cell("latency 50 ms, beacon downlink only", ("--spec", "tools/faults/down_ship50.yaml")),
     Cell("latency 50 ms, downlink only, lead 1", ("--spec", "tools/faults/down50.yaml"), (), ("--latency-lead", "1")),
     Cell("loss 0% latency 50 ms, lead 0.5", ("--latency", "0.05", *_JITTER), (), ("--latency-lead", "0.5")),
+    Cell("loss 0% latency 50 ms, no jitter", ("--latency", "0.05")),
+    Cell("jitter 10 ms, no latency", _JITTER),
 ]
 
 
