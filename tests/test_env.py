@@ -355,3 +355,33 @@ def test_with_physics_substeps_a_command_delay_is_a_transport_delay():
         np.testing.assert_allclose(core.vehicle.state, twin.state, atol=1e-12)
     averaged = EnvConfig(ship="paper", physics_substeps=1, action_delay_s=(0.03, 0.03))
     assert not np.allclose(_flown(averaged, LINK_ACTIONS)[1], _flown(cfg, LINK_ACTIONS)[1], atol=1e-4)
+
+
+def test_with_physics_substeps_a_touchdown_is_judged_where_it_reaches_the_deck():
+    """At 10 physics steps per guidance step the impact is the relative speed at the first
+    physics step at the landing height (the SITL's contact), not at the step's end, when
+    a vehicle accelerating down has closed faster still."""
+    from sitl.vehicle import VehicleBatch
+
+    cfg = EnvConfig(ship="seastate:4", physics_substeps=10, start_height_m=1.0, start_vel_spread_m_s=0.0)
+    core = LandingCore(1, cfg, seeds=[3])
+    core.reset_envs(np.array([0]))
+    twin = VehicleBatch(1, cfg.model_order, cfg.dt_s / 10)
+    twin.state = core.vehicle.state.copy()
+    down = np.array([[0.0, 0.0, 1.0]])  # full acceleration down
+    t0, judged = float(core.ship.t_s[0]), None
+    for step in range(40):
+        result = core.step(down)
+        for i in range(10):
+            twin.step(action_to_accel(down))
+            pad = core.ship.state(np.array([t0 + (step * 10 + i + 1) * cfg.dt_s / 10]), np.array([0]))
+            rel = twin.pos_ned_m[0] - pad.pos_ned_m[0]
+            closing = abs(twin.vel_ned_m_s[0, 2] - pad.vel_ned_m_s[0, 2])
+            if judged is None and -rel[2] <= cfg.landing_height_m:
+                judged = closing
+        at_end = closing
+        if result["touchdown"][0]:
+            break
+    assert result["touchdown"][0] and judged is not None
+    np.testing.assert_allclose(result["v_rel_z"][0], judged, atol=2e-3)
+    assert at_end - judged > 0.02  # the step's end would have judged it harder

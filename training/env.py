@@ -115,6 +115,7 @@ OUTCOMES = ("landed", "crashed", "out_of_bounds", "timeout", "aborted")
 METRICS = ("v_dz", "v_rel_z", "d_xy", "ttc")
 N, E, D = 0, 1, 2
 MAX_DELAY_STEPS = 2  # the longest observation or command delay, in guidance steps
+MAX_CLOSING_M_S = 10.0  # faster than vehicle and deck can close: slots farther than a step of it cannot touch down
 GUST_TAU_S = 2.0  # correlation time of the gusts (as the SITL's SIM_WIND_SPD)
 
 
@@ -136,8 +137,10 @@ class EnvConfig:
     dt_s: float = 0.1
     physics_substeps: int = 1
     """Vehicle-model steps per guidance step. Above 1 the command delay is a transport
-    delay at that resolution (the SITL's: the old command until the new one arrives);
-    at 1 the vehicle flies the delayed command averaged over the step."""
+    delay at that resolution (the SITL's: the old command until the new one arrives),
+    and a touchdown is judged at the first physics step that reaches the deck, as the
+    SITL judges it at contact; at 1 the vehicle flies the delayed command averaged over
+    the step, and a touchdown is judged at the step's end."""
     max_episode_s: float = 40.0
     start_height_m: float = 10.0
     start_pos_spread_m: float = 1.0
@@ -409,7 +412,16 @@ class LandingCore:
             self.sent[:, 0] = accel_des
         commands = self._link_commands(accel_des) if cfg.link_randomised else accel_des[None]
         gust = self._gusts() if cfg.gust_m_s2[1] > 0 else None
-        for i in range(cfg.physics_substeps):
+        substeps = cfg.physics_substeps
+        contact = np.zeros(self.n, dtype=bool)  # reached the deck before the step's end (substeps > 1)
+        at_contact = np.zeros((4, self.n, 3))  # vehicle p, v and pad p, v there
+        near = np.zeros(0, dtype=np.intp)  # the slots that can reach the deck within this step
+        if substeps > 1:
+            height = self.pad.pos_ned_m[:, D] - self.vehicle.pos_ned_m[:, D]
+            near = np.flatnonzero(height <= cfg.landing_height_m + MAX_CLOSING_M_S * cfg.dt_s)
+        pad_before = self.pad
+        pad = self.pad = self.ship.advance(cfg.dt_s)
+        for i in range(substeps):
             u = commands[min(i, len(commands) - 1)]
             if cfg.model_lag_max_s > 0:
                 self.command += self.lag_alpha[:, None] * (u - self.command)
@@ -419,7 +431,14 @@ class LandingCore:
                 u = u * self.gain[:, None] + gust
                 gain = None
             self.vehicle.step(u, input_gain=gain)
-        pad = self.pad = self.ship.advance(cfg.dt_s)
+            if near.size and i < substeps - 1:
+                pad_p, pad_v = _hermite(pad_before, pad, near, (i + 1) / substeps, cfg.dt_s)
+                v_pos, v_vel = self.vehicle.pos_ned_m[near], self.vehicle.vel_ned_m_s[near]
+                new = ~contact[near] & self._reached_deck(v_pos - pad_p)
+                if new.any():
+                    at = np.stack([v_pos, v_vel, pad_p, pad_v])[:, new]
+                    at_contact[:, near[new]] = at
+                    contact[near[new]] = True
         if self.heave_lags.size:
             self.heave_buf[1:] = self.heave_buf[:-1]
             self.heave_buf[0] = pad.pos_ned_m[:, D]
@@ -427,14 +446,24 @@ class LandingCore:
             self._beacon_update()
         self.t_s += cfg.dt_s
         self.steps += 1
-        v_pos, v_vel = self.vehicle.pos_ned_m, self.vehicle.vel_ned_m_s
-        rel_pos = v_pos - pad.pos_ned_m
-        rel_vel = v_vel - pad.vel_ned_m_s
+        v_pos, v_vel, pad_pos, pad_vel = (
+            self.vehicle.pos_ned_m,
+            self.vehicle.vel_ned_m_s,
+            pad.pos_ned_m,
+            pad.vel_ned_m_s,
+        )
+        if contact.any():  # judged where it reached the deck
+            v_pos, v_vel, pad_pos, pad_vel = (
+                np.where(contact[:, None], c, x)
+                for c, x in zip(at_contact, (v_pos, v_vel, pad_pos, pad_vel), strict=True)
+            )
+        rel_pos = v_pos - pad_pos
+        rel_vel = v_vel - pad_vel
         dist = distances(rel_pos, rel_vel)
         height = -rel_pos[:, D]
         abs_n, abs_e = np.abs(rel_pos[:, N]), np.abs(rel_pos[:, E])
         over_deck = (abs_n <= cfg.deck_half_width_m) & (abs_e <= cfg.deck_half_width_m)
-        touchdown = (over_deck & (height <= cfg.landing_height_m)) | (height <= -cfg.freeboard_m)
+        touchdown = contact | self._reached_deck(rel_pos)
         d_xy = dist[POS_H]
         v_rel_z = np.abs(rel_vel[:, D])
         landed = touchdown & over_deck & (v_rel_z <= cfg.max_impact_m_s) & (d_xy <= cfg.max_offset_m)
@@ -450,7 +479,7 @@ class LandingCore:
             height,
             rel_vel,
             v_vel[:, D],
-            pad.vel_ned_m_s[:, D],
+            pad_vel[:, D],
             touchdown,
             landed,
             crashed,
@@ -473,6 +502,14 @@ class LandingCore:
             "v_rel_z": v_rel_z,
             "d_xy": d_xy,
         }
+
+    def _reached_deck(self, rel_pos: np.ndarray) -> np.ndarray:
+        """The touchdown test of a vehicle at ``rel_pos`` from the pad: over the deck and
+        at the landing height, or off it and in the water."""
+        cfg = self.cfg
+        over_deck = (np.abs(rel_pos[:, N]) <= cfg.deck_half_width_m) & (np.abs(rel_pos[:, E]) <= cfg.deck_half_width_m)
+        height = -rel_pos[:, D]
+        return (over_deck & (height <= cfg.landing_height_m)) | (height <= -cfg.freeboard_m)
 
     def episode_infos(self, index: np.ndarray, result: dict[str, np.ndarray]) -> list[dict[str, Any]]:
         """End-of-episode infos of the slots ``index``: ``outcome``, the DESIGN.md metrics
@@ -499,6 +536,17 @@ class LandingCore:
             {"outcome": o, "v_dz": vdz, "v_rel_z": vrz, "d_xy": dxy, "ttc": ttc, "episode": {"r": r, "l": n, "t": tt}}
             for o, vdz, vrz, dxy, ttc, r, n, tt in rows
         ]
+
+
+def _hermite(a: PadState, b: PadState, index: np.ndarray, f: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The pad's position and velocity of slots ``index`` a fraction ``f`` of a step from
+    state ``a`` to ``b``: the cubic through both positions and velocities (the ship
+    models' closed forms are dear at arbitrary times, the random walk's above all)."""
+    p0, v0, p1, v1 = a.pos_ned_m[index], a.vel_ned_m_s[index] * dt_s, b.pos_ned_m[index], b.vel_ned_m_s[index] * dt_s
+    f2, f3 = f * f, f * f * f
+    pos = (2 * f3 - 3 * f2 + 1) * p0 + (f3 - 2 * f2 + f) * v0 + (3 * f2 - 2 * f3) * p1 + (f3 - f2) * v1
+    vel = ((6 * f2 - 6 * f) * p0 + (3 * f2 - 4 * f + 1) * v0 + (6 * f - 6 * f2) * p1 + (3 * f2 - 2 * f) * v1) / dt_s
+    return pos, vel
 
 
 def _uniform(bounds: tuple[float, float], u: np.ndarray) -> np.ndarray:
