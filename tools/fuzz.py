@@ -175,6 +175,9 @@ def datagram(frames: Frames, to_sitl: bool) -> tuple[str, bytes]:
     return kind, frames.command()
 
 
+STARTUP_S = 60.0  # wall seconds to wait for the landing to start before the flood
+
+
 def run(packets: int, rate_hz: float, speedup: float, seed: int, timeout_s: float = 300.0) -> dict:
     rng = random.Random(seed)
     frames = Frames(rng)
@@ -205,6 +208,14 @@ def run(packets: int, rate_hz: float, speedup: float, seed: int, timeout_s: floa
         t0 = time.monotonic()
         alive_throughout = True
         try:
+            # Flood only once the landing is under way (the companion's start-up gates
+            # passed): a flood over before both programs have started tests nothing.
+            started = tmp / "log" / "companion.log"
+            while comp.poll() is None and time.monotonic() - t0 < STARTUP_S:
+                if started.exists() and "gates passed" in started.read_text():
+                    break
+                gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                time.sleep(0.1)
             while comp.poll() is None and time.monotonic() - t0 < timeout_s:
                 if sitl.poll() is not None:
                     alive_throughout = False
