@@ -25,8 +25,9 @@ normalisation is measured on the env (:func:`widen`).
 ``companion/policies/default.npz``), which holds the actor and its observation
 normalisation but no critic: the model gets the file's actor and a fresh critic, which
 learns alone for ``run.critic_warmup_steps`` (the actor frozen) before both train
-(:func:`from_policy_file`). A fresh clone can so fine-tune the shipped policy; the two
-such fine-tunes tried fell into the hover trap (``docs/training_log.md``).
+(:func:`from_policy_file`). A fresh clone can so fine-tune the shipped policy; with
+``ppo.log_std_init`` -1 such a fine-tune fell into the hover trap, with -2 it held
+(``docs/training_log.md``).
 """
 
 from __future__ import annotations
