@@ -421,15 +421,14 @@ class LandingCore:
             near = np.flatnonzero(height <= cfg.landing_height_m + MAX_CLOSING_M_S * cfg.dt_s)
         pad_before = self.pad
         pad = self.pad = self.ship.advance(cfg.dt_s)
+        gain = self.gain if cfg.model_gain_spread > 0 and gust is None else None  # with gusts, applied before them
         for i in range(substeps):
             u = commands[min(i, len(commands) - 1)]
             if cfg.model_lag_max_s > 0:
                 self.command += self.lag_alpha[:, None] * (u - self.command)
                 u = self.command
-            gain = self.gain if cfg.model_gain_spread > 0 else None
             if gust is not None:
                 u = u * self.gain[:, None] + gust
-                gain = None
             self.vehicle.step(u, input_gain=gain)
             if near.size and i < substeps - 1:
                 pad_p, pad_v = _hermite(pad_before, pad, near, (i + 1) / substeps, cfg.dt_s)

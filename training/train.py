@@ -196,12 +196,16 @@ def _linear(start: float, end: float):
     return lambda progress_remaining: end + (start - end) * progress_remaining
 
 
+def _actor_linears(model) -> list:
+    """The actor's linear layers in order, the action head last (the policy file's layers)."""
+    return [m for m in model.policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [model.policy.action_net]
+
+
 def export_policy(model, vecnorm, cfg: TrainConfig, path: Path):
     """SB3 PPO actor + VecNormalize stats -> the numpy policy file."""
     from companion.policy import Policy, save_policy
 
-    net = model.policy.mlp_extractor.policy_net
-    linears = [m for m in net if hasattr(m, "weight")] + [model.policy.action_net]
+    linears = _actor_linears(model)
     size = model.observation_space.shape[0]
     if vecnorm is not None and vecnorm.norm_obs:
         mean, var = vecnorm.obs_rms.mean, vecnorm.obs_rms.var
@@ -305,9 +309,8 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
     rms = vec.obs_rms
     rms.mean[:], rms.var[:], rms.count = policy.obs_mean, policy.obs_var, POLICY_FILE_RMS_COUNT
     model = _new_model(vec, cfg, out)
-    actor = [m for m in model.policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [model.policy.action_net]
     with torch.no_grad():
-        for lin, w, b in zip(actor, policy.weights, policy.biases, strict=True):
+        for lin, w, b in zip(_actor_linears(model), policy.weights, policy.biases, strict=True):
             lin.weight.copy_(torch.as_tensor(w))
             lin.bias.copy_(torch.as_tensor(b))
     frozen = [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters()]
