@@ -147,6 +147,10 @@ def test_signed_sitl_refuses_unsigned_wrong_key_and_replayed_commands(keyfile, t
             0, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, 0x0C3F, 0, 0, 0, 0, 0, 0, 0, 0, -1, 0, 0
         )
         good.write(bytes(setpoint.pack(encoder(None, 1, 191))))  # an unsigned setpoint
+        # A fresh signed command behind it: its ACK proves the SITL has read every datagram
+        # before it (one socket, in order), so SIGTERM cannot race the unsigned setpoint.
+        good.write(_set_mode_frame(good.mav, 5))
+        assert _ack(good) is not None
     finally:
         sitl.send_signal(signal.SIGTERM)
         sitl.wait(timeout=10)
