@@ -17,9 +17,12 @@ pid-abs     the paper's PID_abs benchmark: position tracking only. A P loop on t
             pad's velocity, only where the pad is.
 ==========  =========================================================================
 
-Gains: chosen by ``python -m tools.tune_baselines``, a grid search (36 candidates per law)
+Gains: chosen by ``python -m tools.tune_baselines``, a grid search (64 candidates per law)
 on the training ship distribution only (the paper's model and sea states 2-5, never the
-measured records), ranked by success rate, then mean impact speed. The horizontal PD
+measured records), judged at contact as ``vsqp-eval`` judges, ranked by success rate, then
+mean impact speed. The best of each law lies inside the grid (2026-12-16; the grid before
+stopped at descent gain 0.2 and kp 3.0, and chose both: pid-rel's success on that set
+0.608 then, 0.734 now). The horizontal PD
 (1.0 s^-2, 1.6 s^-1) is critically damped on the 4th-order vehicle model.
 
 ==========  =========================================================================
@@ -71,8 +74,8 @@ class PidRel:
 
     n: int
     descent_max_m_s: float = 1.5  # relative descent rate far from the pad
-    descent_gain_1_s: float = 0.2  # rate = min(max, gain * height)
-    kp_vz_1_s: float = 3.0
+    descent_gain_1_s: float = 0.15  # rate = min(max, gain * height)
+    kp_vz_1_s: float = 4.0
     ki_vz_1_s2: float = 0.0
     kp_xy_1_s2: float = 1.0
     kd_xy_1_s: float = 1.6
@@ -103,9 +106,9 @@ class PidAbs:
 
     n: int
     descent_max_m_s: float = 1.0
-    descent_gain_1_s: float = 0.2
+    descent_gain_1_s: float = 0.15
     kp_pos_1_s: float = 1.0  # position error -> velocity command (horizontal)
-    kp_vel_1_s: float = 3.0  # velocity error -> acceleration
+    kp_vel_1_s: float = 4.0  # velocity error -> acceleration
     ki_vel_1_s2: float = 0.5
     name: str = "pid-abs"
 

@@ -170,3 +170,30 @@ def test_offline_faults_as_the_sitl_flies(capsys):
         outs.append(capsys.readouterr().out)
     assert "as the SITL" in outs[1] and "as the SITL" not in outs[0]
     assert outs[0].splitlines()[-1] != outs[1].splitlines()[-1]
+
+
+def test_evaluation_judges_the_touchdown_at_contact_unless_told_the_step_end(tmp_path):
+    import json
+
+    from training import eval_cli
+    from training.env import env_config
+    from training.evaluate import EVAL_PHYSICS_SUBSTEPS
+
+    assert scenario_config("paper").physics_substeps == EVAL_PHYSICS_SUBSTEPS
+    assert scenario_config("paper", judge="step-end").physics_substeps == 1
+    assert scenario_config("paper", env_config(physics_substeps=20)).physics_substeps == 20  # finer stays
+    with pytest.raises(ValueError, match="unknown judge"):
+        scenario_config("paper", judge="halfway")
+    means = {}
+    for judge in ("contact", "step-end"):
+        js = tmp_path / f"{judge}.json"
+        argv = ["--guidance", "ppo", "--scenario", "paper", "--episodes", "40", "--seed", "3", "--json", str(js)]
+        assert eval_cli.main(argv + ["--judge", judge]) == 0
+        s = json.loads(js.read_text())
+        assert s["judge"] == judge
+        means[judge] = s["v_rel_z"]["mean"]
+    # the step's end finds the vehicle after it went on into the deck: it reads impacts soft
+    assert means["contact"] > means["step-end"] + 0.02, means
+    with pytest.raises(SystemExit) as bad:
+        eval_cli.main(["--guidance", "ppo", "--scenario", "paper", "--judge", "halfway"])
+    assert bad.value.code == 2

@@ -71,7 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     ]
     sitl_summary = summarise(infos, guidance=args.guidance, scenario=f"csv:{args.record} (SITL loop)")
     offline, _ = run_episodes(args.guidance, scenario_config(f"csv:{args.record}"), args.episodes, 0)
-    eval_summary = summarise(offline, guidance=args.guidance, scenario=f"csv:{args.record} (vsqp-eval)")
+    eval_summary = summarise(
+        offline, guidance=args.guidance, scenario=f"csv:{args.record} (vsqp-eval)", judge="contact"
+    )
     gap = None
     if sitl_summary["v_rel_z"]["mean"] is not None and eval_summary["v_rel_z"]["mean"] is not None:
         gap = sitl_summary["v_rel_z"]["mean"] - eval_summary["v_rel_z"]["mean"]

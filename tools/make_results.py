@@ -7,18 +7,27 @@ Each row is a fresh ``vsqp-eval`` run (``training.eval_cli.run``): ppo, pid-rel 
 pid-abs on the same episodes of (a) the paper's test case, (b) each measured record
 (``make data`` imports them into ``runs/ship/``), (c) WMO sea states 3, 4 and 5. The
 per-scenario JSON summaries and figures go to ``docs/results/``. Training cost comes
-from the training run's ``eval.json``; study tables are copied in if present.
+from the training run's ``eval.json``; study tables are copied in if present. Where
+the training runs or the studies are not in this checkout (``runs/`` is not committed),
+their sections are carried over from the previous ``docs/results.md``, marked so: they
+are those runs' own records, which only a retraining could measure again.
+
+Touchdowns are judged at the first 100 Hz physics step at the landing height (``vsqp-eval
+--judge contact``, the default); ``--judge step-end`` gives the figures before 2026-12-16.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shutil
 import sys
 from pathlib import Path
 
+from companion.guidance import PidAbs, PidRel
 from training.eval_cli import run as eval_run
+from training.evaluate import JUDGES
 
 GUIDANCE = ("ppo", "pid-rel", "pid-abs")
 METRIC_ROWS = (("v_dz", "v_dz (m/s)"), ("v_rel_z", "v_rel_z (m/s)"), ("d_xy", "d_xy (m)"), ("ttc", "ttc (s)"))
@@ -68,6 +77,40 @@ def target_table(all_summaries: dict[str, dict]) -> list[str]:
     return rows
 
 
+def baseline_gains() -> list[str]:
+    """The PID baselines' gains as shipped (their dataclass defaults), one line each."""
+    lines = []
+    for law in (PidRel, PidAbs):
+        gains = {f.name: f.default for f in dataclasses.fields(law) if f.name not in ("n", "name")}
+        lines.append(f"- `{law.name}`: " + ", ".join(f"`{k}` {v}" for k, v in gains.items()))
+    return lines
+
+
+def previous_sections(path: Path) -> dict[str, list[str]]:
+    """The ``## `` sections of an earlier report, title -> body lines (empty if none)."""
+    sections: dict[str, list[str]] = {}
+    try:
+        text = path.read_text()
+    except OSError:
+        return sections
+    title = None
+    for line in text.splitlines():
+        if line.startswith("## "):
+            title = line[3:]
+            sections[title] = []
+        elif title is not None:
+            sections[title].append(line)
+    return sections
+
+
+def carried(title: str, body: list[str], why: str) -> list[str]:
+    """A section of the previous report, marked as carried over (why: what is missing)."""
+    while body and not body[-1].strip():
+        body = body[:-1]
+    note = f"*Carried over from the previous report, not measured again: {why}.*"
+    return ["", f"## {title}", "", note] + body
+
+
 def _command(run: Path) -> str:
     """The command a training run was started with (its ``command.txt``), as markdown."""
     try:
@@ -95,7 +138,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--out", type=Path, default=Path("docs"))
     p.add_argument("--studies", type=Path, default=Path("runs/studies"), help="vsqp-study output folders")
+    p.add_argument("--judge", choices=JUDGES, default="contact", help="where a touchdown is judged (vsqp-eval's)")
     args = p.parse_args(argv)
+    before = previous_sections(args.out / "results.md")
+    judged = (
+        "judged at its first instant on 100 Hz physics steps, `--judge contact`. Before 2026-12-16 the "
+        "reports judged it at the end of the 0.1 s guidance step, which reads impacts about 0.07 m/s soft"
+        if args.judge == "contact"
+        else "judged at the end of the 0.1 s guidance step (`--judge step-end`: about 0.07 m/s soft)"
+    )
 
     scenarios = [("paper", "(a) the paper's test case (Eq. 19)")]
     for rec in sorted(args.records.glob("*.csv")):
@@ -107,14 +158,21 @@ def main(argv: list[str] | None = None) -> int:
     lines.append(
         f"Policy: `{args.policy}`. {args.episodes} episodes per scenario, seed {args.seed}; every "
         "guidance law meets the same episodes. Metrics as DESIGN.md (touchdown at <= 0.1 m above "
-        "the pad; statistics over every episode that touched down, crashes included)."
+        f"the pad, {judged}. Statistics over every episode that touched down, crashes included)."
     )
     lines.append("")
     lines.append(
         "Reproduce: `make data && python -m tools.make_results`; one row: "
         f"`vsqp-eval --guidance ppo --scenario paper --episodes {args.episodes} --seed {args.seed} "
-        "--json out.json`."
+        f"--judge {args.judge} --json out.json`."
     )
+    lines += [
+        "",
+        "The baselines' gains (`companion/guidance.py`), chosen by `python -m tools.tune_baselines` on the "
+        "training ship distribution only, judged as here:",
+        "",
+        *baseline_gains(),
+    ]
     all_summaries = {}
     for scenario, title in scenarios:
         tag = scenario.replace("csv:", "").replace("/", "_").replace(":", "_").replace(".csv", "")
@@ -128,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.seed,
                 fig_dir / f"{tag}_{g}.json",
                 plots=fig_dir / f"{tag}_{g}" if g in ("ppo", "pid-rel") else None,
+                judge=args.judge,
             )
             summaries[g] = s
             print(
@@ -162,6 +221,9 @@ def main(argv: list[str] | None = None) -> int:
             + "; then ".join(_command(r) for r in args.train_run)
             + ". The shipped file is the last run's `policy.npz`.",
         ]
+    elif "Training cost" in before:
+        why = f"the training run folders ({', '.join(str(r) for r in args.train_run)}) are not in this checkout"
+        lines += carried("Training cost", before["Training cost"], why)
     rows = [
         (f, json.loads(f.read_text()))
         for f in (args.out / "agreement.json", args.out / "agreement_x50.json")
@@ -192,9 +254,21 @@ def main(argv: list[str] | None = None) -> int:
             "`agreement.json` ran the SITL at `--speedup 10`, `agreement_x50.json` at `--speedup 50`; the "
             "speed-up changes the SITL loop's result (a faster SITL stretches every wall-clock delay of the "
             "loop). On the paper's model compare the clean-link cell of `docs/reliability.md` (20 SITL "
-            "landings at `--speedup 10`) with (a) above.",
+            "landings in real time) with (a) above.",
         ]
-    for study_dir in sorted(args.studies.glob("*")) if args.studies.exists() else []:
+        if any("judge" not in a["eval"] for _, a in rows):
+            note = "The `vsqp-eval` rows of a file without a `judge` field judge the touchdown at the step's end."
+            lines += ["", note]
+    studies = sorted(d for d in args.studies.glob("*") if (d / "table.md").exists()) if args.studies.exists() else []
+    if not studies:
+        why = (
+            f"the study folders ({args.studies}) are not in this checkout. Its policies were evaluated with "
+            "the touchdown judged at the step's end"
+        )
+        for title, body in before.items():
+            if title.startswith("Study "):
+                lines += carried(title, body, why)
+    for study_dir in studies:
         table_md = study_dir / "table.md"
         if not table_md.exists():
             continue

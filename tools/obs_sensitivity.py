@@ -18,7 +18,10 @@ variant's alone. Used to find why the policy loses on the paper's case what it h
 the exact pad acceleration (``docs/training_log.md``).
 
     python -m tools.obs_sensitivity [--guidance ppo] [--scenario paper] [--episodes 200]
-           [--variants filter,exact,delay:2,noise:0.2,vdelay:1] [--doc docs/training_log.md]
+           [--variants filter,exact,delay:2,noise:0.2,vdelay:1] [--judge contact|step-end]
+           [--doc docs/training_log.md]
+
+``--judge`` as ``vsqp-eval``'s (the figures in ``docs/`` before 2026-12-16: ``step-end``).
 
 With ``--doc`` the table goes into that markdown file between
 ``<!-- obs-sensitivity:begin -->`` and ``<!-- obs-sensitivity:end -->``.
@@ -36,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.guidance import Kinematics  # noqa: E402
 from training.env import LandingCore, env_config  # noqa: E402
-from training.evaluate import run_episodes, scenario_config, summarise  # noqa: E402
+from training.evaluate import JUDGES, run_episodes, scenario_config, summarise  # noqa: E402
 from vsqp_common.files import write_table_between  # noqa: E402
 
 BEGIN, END = "<!-- obs-sensitivity:begin -->", "<!-- obs-sensitivity:end -->"
@@ -88,9 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--variants", default="filter,exact,delay:1,delay:2,noise:0.2,noise:0.4,zero,vdelay:0.5,vdelay:1")
+    p.add_argument("--judge", choices=JUDGES, default="contact", help="where a touchdown is judged (vsqp-eval's)")
     p.add_argument("--doc", type=Path, help="write the table into this markdown file between the markers")
     args = p.parse_args(argv)
-    cfg = scenario_config(args.scenario, env_config({}))
+    cfg = scenario_config(args.scenario, env_config({}), args.judge)
     print(f"{args.guidance} on {args.scenario}, {args.episodes} episodes, seed {args.seed}")
     print(f"{'variant':<12} {'success':>8} {'mean v_rel_z':>13} {'vs filter':>10}")
     rows = ["| variant | success | mean v_rel_z | vs filter |", "|---|---:|---:|---:|"]

@@ -15,7 +15,9 @@ Cells (``--cells``, separated by ``;``):
 ``--contact`` ends a landing at contact with the deck within 60 s, as the SITL does,
 instead of at the paper's 0.1 m within 40 s. ``--sitl`` also flies the vehicle as the
 SITL does: Eq. 1's 6th-order model at 100 Hz, so a command delay is a transport delay
-(the previous command until the new one arrives) instead of the step's average.
+(the previous command until the new one arrives) instead of the step's average, and
+the touchdown is judged where the vehicle reaches the deck (``vsqp-eval --judge
+contact``); without it, at the end of the guidance step (``--judge step-end``).
 
 The SITL's fault matrix (``tools/fault_matrix.py``) flies the same faults through a
 relay in real MAVLink; this is the cheap offline version a training change is judged by
@@ -82,7 +84,10 @@ def main(argv: list[str] | None = None) -> int:
     cells = args.cells.split(";")
     try:
         ending = SITL if args.sitl else CONTACT if args.contact else {}
-        configs = [scenario_config(args.scenario, env_config({**cell_settings(cell), **ending})) for cell in cells]
+        judge = "contact" if args.sitl else "step-end"
+        configs = [
+            scenario_config(args.scenario, env_config({**cell_settings(cell), **ending}), judge) for cell in cells
+        ]
     except ValueError as exc:
         print(f"offline_faults: {exc}", file=sys.stderr)
         return 2

@@ -15,17 +15,19 @@ from companion.guidance import PidAbs, PidRel
 from training.evaluate import run_episodes, scenario_config, summarise
 
 SCENARIOS = ("paper-train", "seastate:2", "seastate:3", "seastate:4", "seastate:5")
+# Judged at contact (vsqp-eval's default). The grid of 2026-12-13 (descent gains 0.2-0.4,
+# kp 1-3) chose gains at its edge for both laws; this one goes past them.
 GRIDS = {
     PidRel: {
-        "descent_gain_1_s": (0.2, 0.3, 0.4),
+        "descent_gain_1_s": (0.1, 0.15, 0.2, 0.3),
         "descent_max_m_s": (1.0, 1.5),
-        "kp_vz_1_s": (1.0, 2.0, 3.0),
+        "kp_vz_1_s": (2.0, 3.0, 4.0, 5.0),
         "ki_vz_1_s2": (0.0, 0.5),
     },
     PidAbs: {
-        "descent_gain_1_s": (0.2, 0.3, 0.4),
+        "descent_gain_1_s": (0.1, 0.15, 0.2, 0.3),
         "descent_max_m_s": (1.0, 1.5),
-        "kp_vel_1_s": (1.0, 2.0, 3.0),
+        "kp_vel_1_s": (2.0, 3.0, 4.0, 5.0),
         "ki_vel_1_s2": (0.0, 0.5),
     },
 }

@@ -75,6 +75,12 @@ leaves the area    |n| or |e| > 10 m from the pad, or height > 25 m             
 step limit         40 s (400 steps), truncation                                 ``timeout``
 =================  ===========================================================  ==========
 
+With ``physics_substeps`` above 1 the touchdown is tested at every physics step, so it
+is judged at its first instant (the pad between guidance steps by ``_hermite``); with 1,
+only at the step's end, after the vehicle has gone on into the deck (about 0.07 m/s soft
+on the shipped policy). Training uses 1 for speed; evaluation (``training.evaluate``,
+``vsqp-eval --judge contact``) uses 10.
+
 At the end ``info`` carries ``outcome`` and the DESIGN.md metrics ``v_dz``,
 ``v_rel_z``, ``d_xy``, ``ttc`` (NaN without a touchdown), and ``episode`` (return,
 length, time) as SB3's Monitor writes it.

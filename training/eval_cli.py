@@ -2,8 +2,12 @@
 
     vsqp-eval --guidance ppo|ppo:PATH|pid-rel|pid-abs --scenario paper|spectral:HS,TP|csv:FILE
               --episodes N --seed K --json OUT [--plots DIR] [--env-config YAML]
+              [--judge contact|step-end]
 
-Every guidance law meets the very same episodes for the same scenario and seed. With
+Every guidance law meets the very same episodes for the same scenario and seed. A
+touchdown is judged where the vehicle reaches the landing height, at 100 Hz (``--judge
+contact``, the default since 2026-12-16); ``--judge step-end`` judges it at the end of the
+0.1 s guidance step as training does (about 0.07 m/s softer: the figures before). With
 ``--plots`` it also writes the box plots (v_dz, d_xy, ttc) and the height-over-time
 trajectories of the first episodes. Errors (bad scenario, malformed CSV, unusable
 policy file) are one line on stderr and exit status 2.
@@ -20,7 +24,7 @@ import yaml
 from companion.policy import PolicyFileError
 from sitl.ship import RecordFormatError
 from training.env import env_config
-from training.evaluate import format_summary, run_episodes, scenario_config, summarise
+from training.evaluate import JUDGES, format_summary, run_episodes, scenario_config, summarise
 from vsqp_common.files import write_json_atomic
 
 
@@ -32,12 +36,13 @@ def run(
     json_path: Path | None,
     plots: Path | None = None,
     env_overrides: dict | None = None,
+    judge: str = "contact",
 ) -> dict:
     from training.plots import box_plots, trajectory_plot
 
-    cfg = scenario_config(scenario, env_config(env_overrides or {}))
+    cfg = scenario_config(scenario, env_config(env_overrides or {}), judge)
     infos, traj = run_episodes(guidance, cfg, episodes, seed, record_trajectories=plots is not None)
-    summary = summarise(infos, guidance=guidance, scenario=scenario, seed=seed)
+    summary = summarise(infos, guidance=guidance, scenario=scenario, seed=seed, judge=judge)
     if json_path is not None:
         write_json_atomic(json_path, summary)
     if plots is not None:
@@ -56,6 +61,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", type=Path, help="write the summary here")
     p.add_argument("--plots", type=Path, help="folder for box plots and trajectories")
     p.add_argument("--env-config", type=Path, help="YAML of env settings (the env block of a training config)")
+    p.add_argument(
+        "--judge",
+        choices=JUDGES,
+        default="contact",
+        help="where a touchdown is judged: at the landing height, 100 Hz (default), or at the step's end",
+    )
     args = p.parse_args(argv)
     if args.episodes < 1:
         print("vsqp-eval: --episodes must be at least 1", file=sys.stderr)
@@ -66,7 +77,9 @@ def main(argv: list[str] | None = None) -> int:
             data = yaml.safe_load(args.env_config.read_text()) or {}
             overrides = data.get("env", data) if isinstance(data, dict) else {}
             overrides.pop("ship", None)
-        summary = run(args.guidance, args.scenario, args.episodes, args.seed, args.json, args.plots, overrides)
+        summary = run(
+            args.guidance, args.scenario, args.episodes, args.seed, args.json, args.plots, overrides, args.judge
+        )
     except (RecordFormatError, PolicyFileError, ValueError, OSError, yaml.YAMLError) as exc:
         print(f"vsqp-eval: {exc}", file=sys.stderr)
         return 2

@@ -24,9 +24,27 @@ from training.env import METRICS, OUTCOMES, EnvConfig, LandingCore, env_config
 GuidanceFactory = Callable[[int], GuidanceLaw]
 
 
-def scenario_config(scenario: str, base: EnvConfig | None = None) -> EnvConfig:
-    """The env config of an evaluation scenario (``paper``, ``spectral:HS,TP``, ``csv:FILE``...)."""
-    return env_config(base, ship=scenario)
+EVAL_PHYSICS_SUBSTEPS = 10
+"""Physics steps per guidance step in an evaluation judged at ``contact``: the touchdown is
+the first 100 Hz step at the landing height (DESIGN.md's "first instant"), where the SITL
+judges it too. Training keeps the config's own (1: the step's end, which reads impacts
+about 0.07 m/s soft) for speed."""
+JUDGES = ("contact", "step-end")
+
+
+def scenario_config(scenario: str, base: EnvConfig | None = None, judge: str = "contact") -> EnvConfig:
+    """The env config of an evaluation scenario (``paper``, ``spectral:HS,TP``, ``csv:FILE``...).
+
+    ``judge="contact"`` (the default) flies at least :data:`EVAL_PHYSICS_SUBSTEPS` physics
+    steps per guidance step, so the touchdown is judged where the vehicle reaches the
+    landing height; ``"step-end"`` keeps ``base``'s substeps (1 by default: judged at the
+    end of the 0.1 s step, the figures before 2026-12-16)."""
+    if judge not in JUDGES:
+        raise ValueError(f"unknown judge {judge!r}: use one of {', '.join(JUDGES)}")
+    cfg = env_config(base, ship=scenario)
+    if judge == "contact" and cfg.physics_substeps < EVAL_PHYSICS_SUBSTEPS:
+        cfg = replace(cfg, physics_substeps=EVAL_PHYSICS_SUBSTEPS)
+    return cfg
 
 
 def run_episodes(
