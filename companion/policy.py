@@ -15,6 +15,8 @@ key                    content
 ``accel_limit``        the action scaling it was trained with, m/s^2 N E D
 ``config_digest``      SHA-256 of the resolved training config
 ``config_json``        the resolved training config, for the record
+``log_std``            optional: the actor's trained log standard deviation (3 values),
+                       not used here; ``vsqp-train --resume FILE`` explores with it
 =====================  ==============================================================
 
 The forward pass is SB3's deterministic ``predict``: normalise, MLP, action mean,
@@ -57,6 +59,8 @@ class Policy:
     config_digest: str = ""
     config_json: str = "{}"
     path: str = ""
+    log_std: np.ndarray | None = None
+    """The trained exploration noise (files since 2026-12-16), for a fine-tune; None if absent."""
 
     def __post_init__(self) -> None:
         size = get_layout(self.layout).size
@@ -67,7 +71,11 @@ class Policy:
         for w, b, w_next in zip(self.weights, self.biases, (*self.weights[1:], None), strict=True):
             if b.shape != (w.shape[0],) or (w_next is not None and w_next.shape[1] != w.shape[0]):
                 raise PolicyFileError(f"{self.path}: layer shapes do not chain")
+        if self.log_std is not None and self.log_std.shape != (ACTION_DIM,):
+            raise PolicyFileError(f"{self.path}: log_std has shape {self.log_std.shape}, need ({ACTION_DIM},)")
         arrays = (*self.weights, *self.biases, self.obs_mean, self.obs_var)
+        if self.log_std is not None:
+            arrays = (*arrays, self.log_std)
         if not all(np.all(np.isfinite(a)) for a in arrays) or np.any(self.obs_var < 0):
             raise PolicyFileError(f"{self.path}: non-finite weights or normalisation")
         object.__setattr__(self, "_inv_std", 1.0 / np.sqrt(self.obs_var + self.obs_eps))
@@ -108,6 +116,8 @@ def save_policy(path: str | Path, policy: Policy) -> Path:
         "config_digest": np.array(policy.config_digest),
         "config_json": np.array(policy.config_json),
     }
+    if policy.log_std is not None:
+        arrays["log_std"] = np.asarray(policy.log_std, dtype=np.float32)
     for i, (w, b) in enumerate(zip(policy.weights, policy.biases, strict=True)):
         arrays[f"w{i}"] = w.astype(np.float32)
         arrays[f"b{i}"] = b.astype(np.float32)
@@ -160,6 +170,7 @@ def load_policy(path: str | Path = SHIPPED_POLICY) -> Policy:
             config_digest=str(data["config_digest"]),
             config_json=str(data["config_json"]),
             path=str(path),
+            log_std=data["log_std"].astype(np.float64) if "log_std" in data else None,
         )
     except KeyError as exc:
         raise PolicyFileError(f"{path}: missing entry {exc.args[0]!r}") from None

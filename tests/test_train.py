@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
+from companion.observation import ACCEL_LIMIT_NED_M_S2
 from companion.policy import PolicyFileError, load_policy, save_policy
 from training import eval_cli, study, train
 
@@ -169,6 +170,9 @@ def test_resume_from_the_shipped_policy_file(tmp_path):
     tuned = load_policy(out / "policy.npz")
     assert tuned.layout == shipped.layout and not np.allclose(tuned.weights[0], shipped.weights[0])  # it trained on
     assert json.loads((out / "eval.json").read_text())["steps"] >= 1024 + 512
+    assert shipped.log_std is None and tuned.log_std is not None  # exports keep the trained noise
+    again, _ = train.from_policy_file(out / "policy.npz", venv, cold, tmp_path / "m2")
+    np.testing.assert_allclose(again.policy.log_std.detach().numpy(), tuned.log_std, atol=1e-6)  # explores with it
     cfg_path.write_text(yaml.safe_dump({**cfg_dict, "env": TINY["env"]}))
     assert train.main(argv) == 2  # deck12 config, deckhistcmd26 file
     cfg_path.write_text(yaml.safe_dump({**cfg_dict, "ppo": {**TINY["ppo"], "net_arch": [32, 32]}}))
@@ -241,6 +245,12 @@ def test_policy_file_is_checked(trained, tmp_path):
         load_policy(tmp_path / "limits.npz")
     path = save_policy(tmp_path / "copy.npz", policy)
     assert not list(tmp_path.glob("*.tmp")) and load_policy(path).layout == "deck12-v1"
+    np.testing.assert_array_equal(load_policy(path).log_std, policy.log_std.astype(np.float32))
+    for bad, why in ((np.zeros(2), "log_std has shape"), (np.array([0.0, np.nan, 0.0]), "non-finite")):
+        data["accel_limit"], data["log_std"] = ACCEL_LIMIT_NED_M_S2, bad
+        np.savez(tmp_path / "noise.npz", **data)
+        with pytest.raises(PolicyFileError, match=why):
+            load_policy(tmp_path / "noise.npz")
 
 
 def test_vsqp_eval_json_plots_and_same_episodes(trained, tmp_path, capsys):

@@ -223,6 +223,7 @@ def export_policy(model, vecnorm, cfg: TrainConfig, path: Path):
         obs_eps=eps,
         config_digest=cfg.digest(),
         config_json=json.dumps(cfg.to_dict(), sort_keys=True),
+        log_std=model.policy.log_std.detach().cpu().numpy().astype(np.float64),
     )
     save_policy(path, policy)
     return policy
@@ -286,7 +287,9 @@ POLICY_FILE_RMS_COUNT = 1e7  # weight of a policy file's normalisation against n
 def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
     """A fresh model and normalisation for ``venv`` whose actor and observation
     normalisation are the policy file's, so it acts exactly as the file does, and whose
-    critic has learnt alone (the actor frozen) for ``cfg.run.critic_warmup_steps``."""
+    critic has learnt alone (the actor frozen) for ``cfg.run.critic_warmup_steps``. It
+    explores with the file's trained ``log_std`` where the file has one (exports since
+    2026-12-16), else with ``ppo.log_std_init``."""
     import torch
 
     from companion.policy import PolicyFileError, load_policy
@@ -313,6 +316,9 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
         for lin, w, b in zip(_actor_linears(model), policy.weights, policy.biases, strict=True):
             lin.weight.copy_(torch.as_tensor(w))
             lin.bias.copy_(torch.as_tensor(b))
+        if policy.log_std is not None:
+            model.policy.log_std.copy_(torch.as_tensor(policy.log_std))
+            print(f"exploring with the file's log_std {np.round(policy.log_std, 2).tolist()}")
     frozen = [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters()]
     frozen.append(model.policy.log_std)
     if cfg.run.critic_warmup_steps > 0:
