@@ -1,5 +1,7 @@
 """The report writer carries over, marked, what only a retraining could measure again."""
 
+from pathlib import Path
+
 from tools.make_results import baseline_gains, carried, previous_sections
 
 
@@ -21,3 +23,24 @@ def test_the_report_lists_the_baselines_gains_as_shipped():
 
     text = "\n".join(baseline_gains())
     assert f"`kp_vz_1_s` {PidRel.kp_vz_1_s}" in text and "`pid-abs`" in text
+
+
+def test_training_cost_comes_from_the_run_folders_or_else_their_record(tmp_path):
+    import json
+
+    from tools.make_results import training_stages
+
+    record = tmp_path / "training_cost.json"
+    old = {"run": "runs/old", "steps": 100, "wall_s": 10.0, "command": "`vsqp-train --out runs/old`"}
+    record.write_text(json.dumps([old]))
+    new = tmp_path / "new"
+    new.mkdir()
+    (new / "eval.json").write_text(json.dumps({"steps_this_run": 50, "wall_s": 5.0}))
+    (new / "command.txt").write_text(f"vsqp-train --resume runs/old/model.zip --out {new}\n")
+    stages = training_stages([tmp_path / "runs/old", new], record)
+    assert stages == []  # runs/old is recorded under its own name, not this one
+    stages = training_stages([Path("runs/old"), new], record)
+    assert [(s["steps"], s["from_record"]) for s in stages] == [(100, True), (50, False)]
+    assert "--resume runs/old/model.zip" in stages[1]["command"]
+    written = json.loads(record.read_text())  # the folder's figures join the record
+    assert [r["run"] for r in written] == ["runs/old", str(new)] and "from_record" not in written[1]

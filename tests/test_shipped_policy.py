@@ -7,9 +7,10 @@ which on the paper's model costs success. The policy shipped since the pad accel
 filter (trained from scratch, 2026-12-13): 84.5 % and 0.25 m/s mean v_dz on 200 episodes
 (seed 0), 82 % and 0.29 m/s on these 50. The guard holds it near that measured level
 with a margin for 50 episodes: success >= 75 %, mean v_dz <= 0.40 m/s. Tighten both to
-the issue's figures when a policy meets them. The policy shipped now, judged at contact
-as ``vsqp-eval`` judges since 2026-12-16: 82 % and 0.25 m/s on these 50 (88 % and 0.26 at
-the step's end).
+the issue's figures when a policy meets them. Judged at contact as ``vsqp-eval`` judges
+since 2026-12-16, the policy shipped before lands 82 % of these 50 (0.25 m/s), the one
+shipped now (``training/configs/contact_tune.yaml``) 94 % (0.28 m/s), 84.0 % of the 200
+of ``docs/results.md``.
 """
 
 import pytest

@@ -169,7 +169,8 @@ def test_resume_from_the_shipped_policy_file(tmp_path):
     assert train.main(argv) == 0
     tuned = load_policy(out / "policy.npz")
     assert tuned.layout == shipped.layout and not np.allclose(tuned.weights[0], shipped.weights[0])  # it trained on
-    assert json.loads((out / "eval.json").read_text())["steps"] >= 1024 + 512
+    cost = json.loads((out / "eval.json").read_text())
+    assert cost["steps"] >= 1024 + 512 and cost["steps_this_run"] == cost["steps"]  # the warm-up is in the cost
     assert shipped.log_std is None and tuned.log_std is not None  # exports keep the trained noise
     again, _ = train.from_policy_file(out / "policy.npz", venv, cold, tmp_path / "m2")
     np.testing.assert_allclose(again.policy.log_std.detach().numpy(), tuned.log_std, atol=1e-6)  # explores with it

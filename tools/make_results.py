@@ -7,10 +7,11 @@ Each row is a fresh ``vsqp-eval`` run (``training.eval_cli.run``): ppo, pid-rel 
 pid-abs on the same episodes of (a) the paper's test case, (b) each measured record
 (``make data`` imports them into ``runs/ship/``), (c) WMO sea states 3, 4 and 5. The
 per-scenario JSON summaries and figures go to ``docs/results/``. Training cost comes
-from the training run's ``eval.json``; study tables are copied in if present. Where
-the training runs or the studies are not in this checkout (``runs/`` is not committed),
-their sections are carried over from the previous ``docs/results.md``, marked so: they
-are those runs' own records, which only a retraining could measure again.
+from the training runs' ``eval.json``, or where a run folder is not in this checkout
+(``runs/`` is not committed) from ``docs/training_cost.json``, the record of its figures.
+Study tables are copied in if present; where the studies are not in this checkout their
+sections are carried over from the previous ``docs/results.md``, marked so: only a
+retraining could measure them again.
 
 Touchdowns are judged at the first 100 Hz physics step at the landing height (``vsqp-eval
 --judge contact``, the default); ``--judge step-end`` gives the figures before 2026-12-16.
@@ -28,6 +29,7 @@ from pathlib import Path
 from companion.guidance import PidAbs, PidRel
 from training.eval_cli import run as eval_run
 from training.evaluate import JUDGES
+from vsqp_common.files import write_json_atomic
 
 GUIDANCE = ("ppo", "pid-rel", "pid-abs")
 METRIC_ROWS = (("v_dz", "v_dz (m/s)"), ("v_rel_z", "v_rel_z (m/s)"), ("d_xy", "d_xy (m)"), ("ttc", "ttc (s)"))
@@ -111,6 +113,33 @@ def carried(title: str, body: list[str], why: str) -> list[str]:
     return ["", f"## {title}", "", note] + body
 
 
+COST_FILE = "training_cost.json"
+
+
+def training_stages(train_runs: list[Path], record: Path) -> list[dict]:
+    """Each training run's cost (env steps, wall seconds, command), in order: from its
+    ``eval.json`` where the run folder is here, else from ``record``, the committed copy
+    of the runs' own figures (written back with what the folders gave). Empty if a run
+    is in neither."""
+    try:
+        known = {r["run"]: r for r in json.loads(record.read_text())}
+    except (OSError, ValueError):
+        known = {}
+    stages = []
+    for run in train_runs:
+        try:
+            summary = json.loads((run / "eval.json").read_text())
+        except OSError:
+            if str(run) not in known:
+                return []
+            stages.append({**known[str(run)], "from_record": True})
+            continue
+        stage = {"run": str(run), "steps": summary["steps_this_run"], "wall_s": summary["wall_s"]}
+        stages.append({**stage, "command": _command(run), "from_record": False})
+    write_json_atomic(record, [{k: v for k, v in r.items() if k != "from_record"} for r in stages])
+    return stages
+
+
 def _command(run: Path) -> str:
     """The command a training run was started with (its ``command.txt``), as markdown."""
     try:
@@ -133,7 +162,13 @@ def main(argv: list[str] | None = None) -> int:
         "--train-run",
         type=Path,
         nargs="+",
-        default=[Path("runs/default"), Path("runs/link"), Path("runs/deckhistcmd"), Path("runs/deckhistcmd2")],
+        default=[
+            Path("runs/default"),
+            Path("runs/link"),
+            Path("runs/deckhistcmd"),
+            Path("runs/deckhistcmd2"),
+            Path("runs/contact_tune"),
+        ],
         help="the training run directories of the policy, in order (their costs add up)",
     )
     p.add_argument("--out", type=Path, default=Path("docs"))
@@ -206,24 +241,28 @@ def main(argv: list[str] | None = None) -> int:
             f"![ppo trajectories](results/{tag}_ppo/trajectories.png)",
             f"![pid-rel trajectories](results/{tag}_pid-rel/trajectories.png)",
         ]
-    runs = [json.loads((r / "eval.json").read_text()) for r in args.train_run if (r / "eval.json").exists()]
-    if runs:
-        steps = sum(r["steps_this_run"] for r in runs)
-        wall = sum(r["wall_s"] for r in runs)
-        parts = " + ".join(f"{r['steps_this_run']:,} steps in {r['wall_s']:.0f} s" for r in runs)
+    stages = training_stages(args.train_run, args.out / COST_FILE)
+    if stages:
+        steps = sum(r["steps"] for r in stages)
+        wall = sum(r["wall_s"] for r in stages)
+        parts = " + ".join(f"{r['steps']:,} steps in {r['wall_s']:.0f} s" for r in stages)
+        recorded = [r["run"] for r in stages if r["from_record"]]
         lines += [
             "",
             "## Training cost",
             "",
             f"{steps:,} env steps in {wall:.0f} s wall ({steps / wall:,.0f} steps/s) on this 2-core machine "
-            f"({parts}; run directories {', '.join(str(r) for r in args.train_run)}). "
+            f"({parts}; run directories {', '.join(r['run'] for r in stages)}). "
             "Reproduce from scratch, in order: "
-            + "; then ".join(_command(r) for r in args.train_run)
+            + "; then ".join(r["command"] for r in stages)
             + ". The shipped file is the last run's `policy.npz`.",
         ]
-    elif "Training cost" in before:
-        why = f"the training run folders ({', '.join(str(r) for r in args.train_run)}) are not in this checkout"
-        lines += carried("Training cost", before["Training cost"], why)
+        if recorded:
+            lines += [
+                "",
+                f"The figures of {', '.join(recorded)} come from `docs/{COST_FILE}`, the record of those runs "
+                "(their folders are not in this checkout).",
+            ]
     rows = [
         (f, json.loads(f.read_text()))
         for f in (args.out / "agreement.json", args.out / "agreement_x50.json")

@@ -391,6 +391,8 @@ def run(
     ppo = cfg.ppo
     venv = make_vec_env(ppo.n_envs, **asdict(cfg.env))
     venv.seed(cfg.run.seed)
+    t0 = time.perf_counter()
+    start_steps = 0  # a policy file's critic warm-up is part of this run's cost
     if resume is not None and resume.suffix == ".npz":
         print(f"from the policy file {resume}: a new critic learns {cfg.run.critic_warmup_steps:,} steps alone")
         model, vec = from_policy_file(resume, venv, cfg, out)
@@ -402,6 +404,7 @@ def run(
             old_vec.set_venv(venv)
             vec = old_vec
             model = PPO.load(str(resume), env=vec, device="cpu")
+            start_steps = model.num_timesteps
         else:
             print(f"widening {resume}: {old_size} -> {new_size} inputs")
             model, vec = widen(PPO.load(str(resume), device="cpu"), old_vec, venv, cfg, out)
@@ -419,8 +422,6 @@ def run(
                 save_vecnormalize=True,
             )
         )
-    t0 = time.perf_counter()
-    start_steps = model.num_timesteps
     model.learn(
         total_timesteps=cfg.run.total_timesteps,
         callback=callbacks,
