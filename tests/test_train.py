@@ -171,9 +171,12 @@ def test_resume_from_the_shipped_policy_file(tmp_path):
     assert tuned.layout == shipped.layout and not np.allclose(tuned.weights[0], shipped.weights[0])  # it trained on
     cost = json.loads((out / "eval.json").read_text())
     assert cost["steps"] >= 1024 + 512 and cost["steps_this_run"] == cost["steps"]  # the warm-up is in the cost
-    assert shipped.log_std is None and tuned.log_std is not None  # exports keep the trained noise
+    assert tuned.log_std is not None  # exports keep the trained noise
     again, _ = train.from_policy_file(out / "policy.npz", venv, cold, tmp_path / "m2")
     np.testing.assert_allclose(again.policy.log_std.detach().numpy(), tuned.log_std, atol=1e-6)  # explores with it
+    bare = save_policy(tmp_path / "bare.npz", replace(shipped, log_std=None))  # a file from before 2026-12-16
+    again, _ = train.from_policy_file(bare, venv, cold, tmp_path / "m3")
+    np.testing.assert_allclose(again.policy.log_std.detach().numpy(), cfg.ppo.log_std_init)  # the config's
     cfg_path.write_text(yaml.safe_dump({**cfg_dict, "env": TINY["env"]}))
     assert train.main(argv) == 2  # deck12 config, deckhistcmd26 file
     cfg_path.write_text(yaml.safe_dump({**cfg_dict, "ppo": {**TINY["ppo"], "net_arch": [32, 32]}}))
