@@ -8,9 +8,10 @@
 # exploration noise is set small (-2.5; at -1 the fine-tune fell into the hover trap).
 # Longer runs drift into hovering: 5M steps after the warm-up timed out 79 of 500 paper
 # validation landings (docs/training_log.md).
-# Reproduce:
-#   vsqp-train --config training/configs/contact_tune.yaml --resume companion/policies/default.npz --out runs/contact_tune
-# (run from the policy shipped before it: git show be098df:companion/policies/default.npz)
+# Reproduce, from the policy shipped before this one (runs/deckhistcmd2/policy.npz; without
+# that run: git show be098df:companion/policies/default.npz > runs/prev.npz, and resume from it):
+#   vsqp-train --config training/configs/contact_tune.yaml --resume runs/deckhistcmd2/policy.npz --out runs/contact_tune
+# Seeded: run twice, it gave the same weights.
 env:
   ship: [paper-train, 'seastate:2', 'seastate:3', 'seastate:4', 'seastate:5']
   observation: deckhistcmd26-v1
