@@ -308,10 +308,7 @@ def main(argv: list[str] | None = None) -> int:
             if title.startswith("Study "):
                 lines += carried(title, body, why)
     for study_dir in studies:
-        table_md = study_dir / "table.md"
-        if not table_md.exists():
-            continue
-        lines += ["", f"## Study `{study_dir.name}`", "", table_md.read_text().strip()]
+        lines += ["", f"## Study `{study_dir.name}`", "", (study_dir / "table.md").read_text().strip()]
         if (study_dir / "box.png").exists():
             fig_dir.mkdir(parents=True, exist_ok=True)
             shutil.copy(study_dir / "box.png", fig_dir / f"study_{study_dir.name}.png")

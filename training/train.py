@@ -319,8 +319,7 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
         if policy.log_std is not None:
             model.policy.log_std.copy_(torch.as_tensor(policy.log_std))
             print(f"exploring with the file's log_std {np.round(policy.log_std, 2).tolist()}")
-    frozen = [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters()]
-    frozen.append(model.policy.log_std)
+    frozen = [param for lin in _actor_linears(model) for param in lin.parameters()] + [model.policy.log_std]
     if cfg.run.critic_warmup_steps > 0:
         for param in frozen:
             param.requires_grad_(False)
