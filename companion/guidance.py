@@ -173,25 +173,29 @@ class HoverHold:
 
 
 class PpoGuidance:
-    """A trained policy as a guidance law. Its memory, for the ``cmd`` layouts: the last
-    ``CMD_HISTORY`` commands it gave each vehicle (zero after ``reset``)."""
+    """A trained policy as a guidance law. Its memory: for the ``cmd`` layouts the last
+    ``CMD_HISTORY`` commands it gave each vehicle, for the ``t`` layouts the time it has
+    guided each (both zero after ``reset``; each call of ``accel`` is a step of ``dt_s``)."""
 
     def __init__(self, policy: Policy, n: int = 1):
         self.policy = policy
         self.n = n
         self.name = "ppo"
         self._sent = np.zeros((n, CMD_HISTORY, 3))  # newest first
+        self._elapsed_s = np.zeros(n)
 
     def reset(self, index: np.ndarray | slice) -> None:
         self._sent[index] = 0.0
+        self._elapsed_s[index] = 0.0
 
     def observe(self, k: Kinematics) -> np.ndarray:
-        return build_observation(self.policy.layout, *k, self._sent)
+        return build_observation(self.policy.layout, *k, self._sent, self._elapsed_s)
 
     def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
         accel = action_to_accel(self.policy.act(self.observe(k)))
         self._sent[:, 1:] = self._sent[:, :-1]
         self._sent[:, 0] = accel
+        self._elapsed_s += dt_s
         return accel
 
 

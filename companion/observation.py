@@ -55,6 +55,18 @@ before; with them in the observation it knows what is still on its way. The poli
 law remembers its own commands (``companion.guidance.PpoGuidance``); the env the
 actions it was given.
 
+``deckhistcmdt27-v1``, 27 values: ``deckhistcmd26-v1`` followed by
+
+=====  ==============  ======================================================  =====
+26     ``elapsed_s``   time this landing has been guided, at most              s
+                       ``ELAPSED_CAP_S`` (40 s, the training episode's limit)
+=====  ==============  ======================================================  =====
+
+Without it a policy cannot tell a hover that has just begun from one about to run out
+of time: every fine-tune without it drifted into hovering to the time limit
+(docs/training_log.md). The guidance law counts its own steps (the companion's
+hold ticks do not count), the env its episode time.
+
 Action (paper Eq. 12)
 ---------------------
 Three values in [-1, 1]: desired acceleration N, E, D, scaled by :func:`action_to_accel`
@@ -124,12 +136,15 @@ HEAVE_LAGS_S = tuple(0.5 * k for k in range(1, 9))  # how long ago each heave-hi
 _HIST = (("pad_heave_hist_d", len(HEAVE_LAGS_S), POS_BOUND_M),)
 CMD_HISTORY = 2  # previous commands in the cmd layouts
 _CMD = (("prev_cmd_ned", 3 * CMD_HISTORY, ACC_BOUND_M_S2),)
+ELAPSED_CAP_S = 40.0  # the elapsed-time input saturates here (a landing may run longer)
+_TIME = (("elapsed_s", 1, ELAPSED_CAP_S),)
 LAYOUTS: dict[str, Layout] = {
     "paper9-v1": Layout("paper9-v1", _PAPER),
     "deck12-v1": Layout("deck12-v1", _PAPER + _DECK),
     "deckhist20-v1": Layout("deckhist20-v1", _PAPER + _DECK + _HIST),
     "deckcmd18-v1": Layout("deckcmd18-v1", _PAPER + _DECK + _CMD),
     "deckhistcmd26-v1": Layout("deckhistcmd26-v1", _PAPER + _DECK + _HIST + _CMD),
+    "deckhistcmdt27-v1": Layout("deckhistcmdt27-v1", _PAPER + _DECK + _HIST + _CMD + _TIME),
 }
 DEFAULT_LAYOUT = "paper9-v1"
 
@@ -159,13 +174,16 @@ def build_observation(
     pad_accel_ned_m_s2: np.ndarray,
     pad_heave_hist_m: np.ndarray | None = None,
     prev_cmd_ned_m_s2: np.ndarray | None = None,
+    elapsed_s: np.ndarray | None = None,
     out: np.ndarray | None = None,
 ) -> np.ndarray:
     """Observation ``(N, layout.size)`` float32 from ``(N, 3)`` vehicle and pad kinematics.
 
     ``pad_heave_hist_m`` ``(N, len(HEAVE_LAGS_S))``: the pad's down position at each lag
     minus now, needed by the ``deckhist`` layouts; ``prev_cmd_ned_m_s2`` ``(N, CMD_HISTORY,
-    3)``, the last commands sent (newest first), by the ``cmd`` layouts. ``out`` may be
+    3)``, the last commands sent (newest first), by the ``cmd`` layouts; ``elapsed_s``
+    ``(N,)``, how long each landing has been guided, by the ``t`` layouts (capped at
+    ``ELAPSED_CAP_S`` here). ``out`` may be
     a preallocated ``(N, size)`` array to fill (the batched env's hot path).
     """
     lay = get_layout(layout) if isinstance(layout, str) else layout
@@ -191,6 +209,10 @@ def build_observation(
         if prev_cmd_ned_m_s2 is None:
             raise ValueError(f"layout {lay.name} needs the previous commands")
         out[:, lay.slice("prev_cmd_ned")] = np.reshape(prev_cmd_ned_m_s2, (n, 3 * CMD_HISTORY))
+    if lay.has("elapsed_s"):
+        if elapsed_s is None:
+            raise ValueError(f"layout {lay.name} needs the time guided")
+        out[:, lay.slice("elapsed_s")] = np.minimum(np.reshape(elapsed_s, (n, 1)), ELAPSED_CAP_S)
     return out
 
 

@@ -1,5 +1,6 @@
 import math
 import warnings
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -126,6 +127,24 @@ def test_step_limit_truncates():
     assert trunc and info["outcome"] == "timeout" and info["episode"]["l"] == 20
 
 
+def test_step_limit_ends_a_timed_layout_s_episode_with_its_penalty():
+    """A layout that observes the time makes the limit part of the task: the episode
+    terminates (SB3 must not bootstrap past it), still a timeout, with its penalty."""
+    from training.env import VSQPShipLandingVecEnv
+
+    reward = {"timeout_penalty": 40.0}
+    for layout, final in (("deckhistcmd26-v1", True), ("deckhistcmdt27-v1", False)):
+        venv = VSQPShipLandingVecEnv(1, ship="paper", max_episode_s=2.0, start_height_m=20.0, observation=layout)
+        venv.core.cfg = replace(venv.core.cfg, reward=replace(venv.core.cfg.reward, **reward))
+        venv.reset()
+        for _ in range(20):
+            obs, rew, done, infos = venv.step(np.array([[0.0, 0.0, -0.05]], dtype=np.float32))
+        assert done[0] and infos[0]["outcome"] == "timeout" and rew[0] < -30.0
+        assert infos[0]["TimeLimit.truncated"] is final
+        if not final:
+            assert infos[0]["terminal_observation"][-1] == pytest.approx(2.0)  # the time it ran out at
+
+
 def test_config_rejects_unknown_and_bad_values():
     with pytest.raises(ValueError, match="env config: unknown key.*shipp"):
         env_config({"shipp": "paper"})
@@ -250,7 +269,9 @@ def test_heave_history_is_the_pads_past_as_the_companion_interpolates_it(ship):
     np.testing.assert_allclose(late.obs[0, HEAVE_HIST], truth, atol=1e-5)
 
 
-@pytest.mark.parametrize("layout", ["deck12-v1", "deckhist20-v1", "deckcmd18-v1", "deckhistcmd26-v1"])
+@pytest.mark.parametrize(
+    "layout", ["deck12-v1", "deckhist20-v1", "deckcmd18-v1", "deckhistcmd26-v1", "deckhistcmdt27-v1"]
+)
 @pytest.mark.parametrize("delay", [0.0, 0.05])
 def test_the_policy_law_sees_what_the_env_observes(layout, delay):
     """PpoGuidance builds its observation from what guidance is shown plus its own memory
@@ -275,6 +296,10 @@ def test_the_policy_law_sees_what_the_env_observes(layout, delay):
         sent = core.obs[:, get_layout(layout).slice("prev_cmd_ned")]
         np.testing.assert_allclose(sent[:, :3], accel, atol=1e-5)
         assert np.abs(sent).max() > 0.1 and np.allclose(action_to_accel(accel_to_action(accel)), accel)
+    if get_layout(layout).has("elapsed_s"):
+        np.testing.assert_allclose(core.obs[:, -1], 2.0, rtol=1e-6)  # 20 steps of 0.1 s
+        law.reset(np.array([1]))
+        assert law.observe(core.seen())[1, -1] == 0.0 and law.observe(core.seen())[0, -1] > 1.9
 
 
 def _flown(cfg: EnvConfig, actions: np.ndarray, seed: int = 5) -> tuple[np.ndarray, np.ndarray]:

@@ -3,6 +3,7 @@ import pytest
 
 from companion.observation import (
     ACCEL_LIMIT_NED_M_S2,
+    ELAPSED_CAP_S,
     HEAVE_LAGS_S,
     LAYOUTS,
     accel_to_action,
@@ -47,6 +48,17 @@ def test_history_layout_appends_the_heave_history():
         build_observation("deckhist20-v1", vp, vv, va, pp, pv, pa)
 
 
+def test_timed_layout_appends_the_time_guided_capped():
+    vp, vv, va, pp, pv, pa = kin()
+    hist, cmd = RNG.normal(size=(5, len(HEAVE_LAGS_S))), RNG.normal(size=(5, 2, 3))
+    elapsed = np.array([0.0, 0.1, 12.3, ELAPSED_CAP_S, 55.0])
+    obs = build_observation("deckhistcmdt27-v1", vp, vv, va, pp, pv, pa, hist, cmd, elapsed)
+    np.testing.assert_allclose(obs[:, :26], build_observation("deckhistcmd26-v1", vp, vv, va, pp, pv, pa, hist, cmd))
+    np.testing.assert_allclose(obs[:, 26], [0.0, 0.1, 12.3, ELAPSED_CAP_S, ELAPSED_CAP_S], rtol=1e-6)
+    with pytest.raises(ValueError, match="time guided"):
+        build_observation("deckhistcmdt27-v1", vp, vv, va, pp, pv, pa, hist, cmd)
+
+
 def test_single_state_is_a_batch_of_one():
     vp, vv, va, pp, pv, pa = (x[0] for x in kin())
     assert build_observation("paper9-v1", vp, vv, va, pp, pv, pa).shape == (1, 9)
@@ -59,6 +71,7 @@ def test_layout_sizes_and_unknown_layout():
         "deckhist20-v1": 20,
         "deckcmd18-v1": 18,
         "deckhistcmd26-v1": 26,
+        "deckhistcmdt27-v1": 27,
     }
     with pytest.raises(ValueError, match="unknown observation layout"):
         get_layout("paper10")

@@ -184,6 +184,31 @@ def test_resume_from_the_shipped_policy_file(tmp_path):
         train.run(train.load_train_config(cfg_path), tmp_path / "x", resume=SHIPPED_POLICY, progress_bar=False)
 
 
+def test_a_policy_file_widens_to_the_timed_layout_acting_as_before(tmp_path):
+    """A config whose layout extends the file's (deckhistcmdt27 over the shipped
+    deckhistcmd26) widens the file: the same actions whatever the time input holds, and
+    the time's normalisation measured over whole episodes (it spans seconds, not the
+    first step's zero)."""
+    from dataclasses import asdict, replace
+
+    from companion.policy import SHIPPED_POLICY
+    from training.env import make_vec_env
+
+    shipped = load_policy(SHIPPED_POLICY)
+    cfg_path = tmp_path / "timed.yaml"
+    cfg_path.write_text(yaml.safe_dump({**TINY, "env": {**TINY["env"], "observation": "deckhistcmdt27-v1"}}))
+    cfg = train.load_train_config(cfg_path)
+    cfg = replace(cfg, run=replace(cfg.run, critic_warmup_steps=0))
+    venv = make_vec_env(16, **asdict(cfg.env))
+    model, vec = train.from_policy_file(SHIPPED_POLICY, venv, cfg, tmp_path / "m")
+    obs = np.random.default_rng(5).normal(scale=2.0, size=(500, 27)).astype(np.float32)
+    obs[:, 26] = np.random.default_rng(6).uniform(0.0, 40.0, 500)
+    sb3, _ = model.predict(vec.normalize_obs(obs), deterministic=True)
+    np.testing.assert_allclose(sb3, shipped.act(obs[:, :26]), atol=1e-5)
+    np.testing.assert_array_equal(vec.obs_rms.mean[:26], shipped.obs_mean)
+    assert vec.obs_rms.mean[26] > 2.0 and vec.obs_rms.var[26] > 4.0
+
+
 def test_training_is_seeded(trained, tmp_path):
     cfg_path, out = trained
     again = tmp_path / "again"

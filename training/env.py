@@ -25,6 +25,7 @@ acceleration (m/s^2) and vehicle vertical velocity (m/s), all down-positive.
 past (a record's first sample at the earliest), as the companion has tracked the
 beacon before it starts a landing. ``deckcmd18-v1`` and ``deckhistcmd26-v1`` append
 the last two commands the env was given (m/s^2, N E D, newest first; zero at the start).
+``deckhistcmdt27-v1`` appends the episode's time (s, at most 40).
 
 Action (paper Eq. 12; float32 in [-1, 1]^3)
 --------------------------------------------
@@ -72,7 +73,9 @@ touchdown          over the deck (|n|, |e| <= 4 m) and height <= 0.1 m          
                    d_xy <= 0.5 m for ``landed``                                 ``crashed``
 water              off the deck and 1.5 m (freeboard) below the pad             ``crashed``
 leaves the area    |n| or |e| > 10 m from the pad, or height > 25 m             ``out_of_bounds``
-step limit         40 s (400 steps), truncation                                 ``timeout``
+step limit         40 s (400 steps), truncation (termination with the          ``timeout``
+                   ``t`` layouts: they observe the time, so the limit is part
+                   of the task and SB3 must not bootstrap past it)
 =================  ===========================================================  ==========
 
 With ``physics_substeps`` above 1 the touchdown is tested at every physics step, so it
@@ -342,7 +345,9 @@ class LandingCore:
             self.seen_hist[:, :, index] = self._now()[:, index][None]
         seen = self.seen()
         sent = None if self.sent is None else self.sent[index]
-        self.obs[index] = build_observation(self.layout, *(None if x is None else x[index] for x in seen), sent)
+        self.obs[index] = build_observation(
+            self.layout, *(None if x is None else x[index] for x in seen), sent, self.t_s[index]
+        )
 
     def seen(self) -> Kinematics:
         """What the policy sees this step: the vehicle and the pad as observed
@@ -476,7 +481,11 @@ class LandingCore:
         area = cfg.area_half_width_m
         out = ~touchdown & ((abs_n > area) | (abs_e > area) | (height > cfg.max_height_m))
         terminated = touchdown | out
-        truncated = ~terminated & (self.steps >= cfg.max_steps)
+        timed_out = ~terminated & (self.steps >= cfg.max_steps)
+        if self.layout.has("elapsed_s"):  # the time is in the state, so its limit ends the task (no bootstrap)
+            terminated, truncated = terminated | timed_out, np.zeros_like(timed_out)
+        else:
+            truncated = timed_out
         reward = step_reward(
             cfg.reward,
             self.dist,
@@ -489,13 +498,13 @@ class LandingCore:
             landed,
             crashed,
             out,
-            truncated,
+            timed_out,
         )
         self.returns += reward
         self.dist = dist
         if cfg.link_randomised:
             self._push_seen()
-        build_observation(self.layout, *self.seen(), self.sent, out=self.obs)
+        build_observation(self.layout, *self.seen(), self.sent, self.t_s, out=self.obs)
         return {
             "reward": reward,
             "terminated": terminated,

@@ -289,7 +289,12 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
     normalisation are the policy file's, so it acts exactly as the file does, and whose
     critic has learnt alone (the actor frozen) for ``cfg.run.critic_warmup_steps``. It
     explores with the file's trained ``log_std`` where the file has one (exports since
-    2026-12-16), else with ``ppo.log_std_init``."""
+    2026-12-16), else with ``ppo.log_std_init``.
+
+    A config layout that extends the file's widens it as :func:`widen` does a model:
+    zero weights on the new inputs, whose normalisation is measured over
+    ``env.max_steps`` steps of the env flown by the file (whole episodes, so an input
+    that grows through an episode, as ``elapsed_s``, shows its range)."""
     import torch
 
     from companion.policy import PolicyFileError, load_policy
@@ -299,8 +304,11 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
     except PolicyFileError as exc:
         raise ConfigError(str(exc)) from None
     hidden = tuple(w.shape[0] for w in policy.weights[:-1])
-    if policy.layout != cfg.env.observation:
-        raise ConfigError(f"{path}: layout {policy.layout}, the config's env.observation is {cfg.env.observation}")
+    old, new = get_layout(policy.layout), get_layout(cfg.env.observation)
+    if new.fields[: len(old.fields)] != old.fields:
+        raise ConfigError(
+            f"{path}: layout {policy.layout}, the config's env.observation {cfg.env.observation} does not extend it"
+        )
     if hidden != tuple(cfg.ppo.net_arch) or policy.activation != cfg.ppo.activation:
         raise ConfigError(
             f"{path}: a {policy.activation} network {list(hidden)}, the config's ppo is "
@@ -310,11 +318,24 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
     if not vec.norm_obs or (policy.obs_clip, policy.obs_eps) != (float(vec.clip_obs), float(vec.epsilon)):
         raise ConfigError(f"{path}: its observation clip and epsilon differ from the config's ppo normalisation")
     rms = vec.obs_rms
-    rms.mean[:], rms.var[:], rms.count = policy.obs_mean, policy.obs_var, POLICY_FILE_RMS_COUNT
+    rms.mean[: old.size], rms.var[: old.size], rms.count = policy.obs_mean, policy.obs_var, POLICY_FILE_RMS_COUNT
+    if new.size > old.size:
+        print(f"widening {path}: {old.size} -> {new.size} inputs")
+        sample = [venv.reset()]
+        for _ in range(cfg.env.max_steps):
+            venv.step_async(policy.act(sample[-1][:, : old.size]))
+            sample.append(venv.step_wait()[0])
+        added = np.concatenate(sample)[:, old.size :]
+        rms.mean[old.size :], rms.var[old.size :] = added.mean(axis=0), added.var(axis=0)
+        venv.seed(cfg.run.seed)
     model = _new_model(vec, cfg, out)
     with torch.no_grad():
-        for lin, w, b in zip(_actor_linears(model), policy.weights, policy.biases, strict=True):
-            lin.weight.copy_(torch.as_tensor(w))
+        for i, (lin, w, b) in enumerate(zip(_actor_linears(model), policy.weights, policy.biases, strict=True)):
+            weight = torch.zeros_like(lin.weight)
+            weight[:, : w.shape[1]] = torch.as_tensor(w)  # the first layer: zero on the new inputs
+            if i and w.shape != tuple(weight.shape):
+                raise ConfigError(f"{path}: layer {i} is {w.shape}, the model's {tuple(weight.shape)}")
+            lin.weight.copy_(weight)
             lin.bias.copy_(torch.as_tensor(b))
         if policy.log_std is not None:
             model.policy.log_std.copy_(torch.as_tensor(policy.log_std))
