@@ -16,6 +16,9 @@ def test_sections_of_the_previous_report_are_carried_over_marked(tmp_path):
     assert "Carried over" in lines[3] and "runs/default is not here" in lines[3]
     assert lines[-1] == "46M steps in 1988 s."  # trailing blank lines dropped
     assert previous_sections(tmp_path / "missing.md") == {}
+    old.write_text("\n".join(["# Results", *carried("Training cost", sections["Training cost"], "x")]) + "\n")
+    again = carried("Training cost", previous_sections(old)["Training cost"], "x")
+    assert again == carried("Training cost", sections["Training cost"], "x")  # carried twice, marked once
 
 
 def test_the_report_lists_the_baselines_gains_as_shipped():

@@ -2,18 +2,21 @@
 
 Runs ``--episodes`` landings of ``vsqp-companion`` (in this process) against
 ``sitl/vsqp_sitl.py --ship csv:RECORD --seed i`` (6th-order model, MAVLink over loopback,
-faster than real time), and ``vsqp-eval`` (4th-order model, no transport) on the same
+at ``--speedup``), and ``vsqp-eval`` (4th-order model, no transport) on the same
 record with the same number of episodes, and prints both summaries and the gap in mean
 ``v_rel_z`` (target: within 0.05 m/s).
 
     python -m tools.agreement [--record runs/ship/usv.csv] [--episodes 50] [--guidance ppo]
-        [--speedup 50] [--json docs/agreement.json]
+        [--speedup 1] [--json docs/agreement.json]
+
+Real time by default: a faster SITL stretches every wall-clock delay of the loop
+(docs/reliability.md), and at ``--speedup 50`` a 2-core machine no longer keeps up (every
+landing ends in the companion's abort on a stale state).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -22,6 +25,7 @@ from companion.app import CompanionConfig
 from companion.cli import run as fly
 from tools.demo import free_port, start_sitl
 from training.evaluate import run_episodes, scenario_config, summarise
+from vsqp_common.files import write_json_atomic
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -52,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--record", type=Path, default=REPO / "runs" / "ship" / "usv.csv")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--guidance", default="ppo")
-    p.add_argument("--speedup", type=float, default=50.0)
+    p.add_argument("--speedup", type=float, default=1.0)
     p.add_argument("--json", type=Path)
     p.add_argument("--model", type=int, choices=(4, 6), default=6, help="the SITL's vehicle model order")
     args = p.parse_args(argv)
@@ -84,7 +88,9 @@ def main(argv: list[str] | None = None) -> int:
         )
     print(f"gap in mean v_rel_z (SITL - eval): {gap}  ({time.perf_counter() - t0:.0f} s)")
     if args.json:
-        args.json.write_text(json.dumps({"sitl": sitl_summary, "eval": eval_summary, "gap_v_rel_z": gap}, indent=2))
+        write_json_atomic(
+            args.json, {"sitl": sitl_summary, "eval": eval_summary, "gap_v_rel_z": gap, "speedup": args.speedup}
+        )
     return 0
 
 

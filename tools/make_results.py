@@ -107,9 +107,12 @@ def previous_sections(path: Path) -> dict[str, list[str]]:
 
 def carried(title: str, body: list[str], why: str) -> list[str]:
     """A section of the previous report, marked as carried over (why: what is missing)."""
+    note = f"*Carried over from the previous report, not measured again: {why}.*"
+    body = [line for line in body if line != note]  # carried before: marked once, not once a run
     while body and not body[-1].strip():
         body = body[:-1]
-    note = f"*Carried over from the previous report, not measured again: {why}.*"
+    while len(body) > 1 and not body[0].strip() and not body[1].strip():
+        body = body[1:]
     return ["", f"## {title}", "", note] + body
 
 
@@ -265,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
             ]
     rows = [
         (f, json.loads(f.read_text()))
-        for f in (args.out / "agreement.json", args.out / "agreement_x50.json")
+        for f in (args.out / "agreement.json", args.out / "agreement_x10.json")
         if f.exists()
     ]
     if rows:
@@ -277,23 +280,25 @@ def main(argv: list[str] | None = None) -> int:
             "companion over MAVLink against the SITL (6th-order model, 100 Hz physics), and `vsqp-eval` "
             "(4th-order model) on the same record, 50 episodes each.",
             "",
-            "| file | loop | success | mean v_rel_z | mean v_dz | mean ttc | gap in mean v_rel_z |",
-            "|---|---|---:|---:|---:|---:|---:|",
+            "| file | speed-up | loop | success | mean v_rel_z | mean v_dz | mean ttc | gap in mean v_rel_z |",
+            "|---|---:|---|---:|---:|---:|---:|---:|",
         ]
         for f, a in rows:
             for name, key in (("SITL + companion", "sitl"), ("vsqp-eval", "eval")):
                 x = a[key]
                 gap = f"{a['gap_v_rel_z']:+.3f}" if key == "sitl" else ""
+                speedup = f"{a['speedup']:g}" if key == "sitl" and "speedup" in a else ""
                 lines.append(
-                    f"| `{f.name}` | {name} | {100 * x['success_rate']:.1f} % | {fmt(x['v_rel_z']['mean'])} | "
-                    f"{fmt(x['v_dz']['mean'])} | {fmt(x['ttc']['mean'])} | {gap} |"
+                    f"| `{f.name}` | {speedup} | {name} | {100 * x['success_rate']:.1f} % | "
+                    f"{fmt(x['v_rel_z']['mean'])} | {fmt(x['v_dz']['mean'])} | {fmt(x['ttc']['mean'])} | {gap} |"
                 )
         lines += [
             "",
-            "`agreement.json` ran the SITL at `--speedup 10`, `agreement_x50.json` at `--speedup 50`; the "
-            "speed-up changes the SITL loop's result (a faster SITL stretches every wall-clock delay of the "
-            "loop). On the paper's model compare the clean-link cell of `docs/reliability.md` (20 SITL "
-            "landings in real time) with (a) above.",
+            "`agreement.json` flies the SITL in real time (`--speedup 1`), `agreement_x10.json` at `--speedup "
+            "10`: a faster SITL stretches every wall-clock delay of the loop (docs/reliability.md). At "
+            "`--speedup 50` this 2-core machine no longer keeps up: every landing ended in the companion's "
+            "abort on a stale state (4 of 4 on 2026-12-16). On the paper's model compare the clean-link cell "
+            "of `docs/reliability.md` with (a) above.",
         ]
         if any("judge" not in a["eval"] for _, a in rows):
             note = "The `vsqp-eval` rows of a file without a `judge` field judge the touchdown at the step's end."
