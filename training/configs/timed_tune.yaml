@@ -3,11 +3,12 @@
 # limit is part of the task and ends it without a bootstrap), a paper-heavy ship mix (the
 # paper's model three times in seven), and a touchdown that pays more for landing at all
 # (landing_bonus 50, crash_penalty 20, k_vdz_lin 15, k_vrel_lin 40).
-# Validation (seed 10000, judged at contact, runs/s9/val.py) after 3M steps (checkpoint
+# Validation (seed 10000, judged at contact, runs/s8/val.py) after 3M steps (checkpoint
 # model_4015616_steps), against the shipped policy: paper 88.0 % (86.6), sea state 5
 # 90.8 % (92.0), USV 99.7 % (99.3), Spotter 98.0 % (98.0): no clear gain, so not shipped.
-# Every fine-tune without the time input drifted into hovering; with it the timeouts
-# stayed at 10-26 of 500 (docs/training_log.md).
+# Every fine-tune without the time input drifted into hovering, and so did one with it
+# while the step limit still truncated; with both, the timeouts stayed at 16-26 of 500
+# paper landings flown as the SITL (docs/training_log.md).
 #   vsqp-train --config training/configs/timed_tune.yaml --resume companion/policies/default.npz --out runs/timed_tune
 env:
   ship: [paper-train, paper-train, paper-train, 'seastate:2', 'seastate:3', 'seastate:4', 'seastate:5']
