@@ -8,7 +8,8 @@
 # 90.8 % (92.0), USV 99.7 % (99.3), Spotter 98.0 % (98.0): no clear gain, so not shipped.
 # Every fine-tune without the time input drifted into hovering, and so did one with it
 # while the step limit still truncated; with both, the timeouts stayed at 16-26 of 500
-# paper landings flown as the SITL (docs/training_log.md).
+# paper landings flown as the SITL over this run, but 4M steps more brought the drift
+# back (36-85; docs/training_log.md).
 #   vsqp-train --config training/configs/timed_tune.yaml --resume companion/policies/default.npz --out runs/timed_tune
 env:
   ship: [paper-train, paper-train, paper-train, 'seastate:2', 'seastate:3', 'seastate:4', 'seastate:5']
