@@ -116,6 +116,10 @@ class Layout:
     def has(self, field_name: str) -> bool:
         return field_name in self._slices
 
+    def extends(self, other: Layout) -> bool:
+        """Whether this layout is ``other`` followed by more fields (or ``other`` itself)."""
+        return self.fields[: len(other.fields)] == other.fields
+
     @property
     def bounds(self) -> np.ndarray:
         return np.concatenate([np.full(width, bound) for _, width, bound in self.fields])

@@ -305,7 +305,7 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
         raise ConfigError(str(exc)) from None
     hidden = tuple(w.shape[0] for w in policy.weights[:-1])
     old, new = get_layout(policy.layout), get_layout(cfg.env.observation)
-    if new.fields[: len(old.fields)] != old.fields:
+    if not new.extends(old):
         raise ConfigError(
             f"{path}: layout {policy.layout}, the config's env.observation {cfg.env.observation} does not extend it"
         )
@@ -321,20 +321,13 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
     rms.mean[: old.size], rms.var[: old.size], rms.count = policy.obs_mean, policy.obs_var, POLICY_FILE_RMS_COUNT
     if new.size > old.size:
         print(f"widening {path}: {old.size} -> {new.size} inputs")
-        sample = [venv.reset()]
-        for _ in range(cfg.env.max_steps):
-            venv.step_async(policy.act(sample[-1][:, : old.size]))
-            sample.append(venv.step_wait()[0])
-        added = np.concatenate(sample)[:, old.size :]
-        rms.mean[old.size :], rms.var[old.size :] = added.mean(axis=0), added.var(axis=0)
+        rms.mean[old.size :], rms.var[old.size :] = _new_inputs_stats(venv, policy.act, old.size, cfg.env.max_steps)
         venv.seed(cfg.run.seed)
     model = _new_model(vec, cfg, out)
     with torch.no_grad():
-        for i, (lin, w, b) in enumerate(zip(_actor_linears(model), policy.weights, policy.biases, strict=True)):
-            weight = torch.zeros_like(lin.weight)
-            weight[:, : w.shape[1]] = torch.as_tensor(w)  # the first layer: zero on the new inputs
-            if i and w.shape != tuple(weight.shape):
-                raise ConfigError(f"{path}: layer {i} is {w.shape}, the model's {tuple(weight.shape)}")
+        for lin, w, b in zip(_actor_linears(model), policy.weights, policy.biases, strict=True):
+            weight = torch.zeros_like(lin.weight)  # the shapes match but for the first layer's new inputs
+            weight[:, : w.shape[1]] = torch.as_tensor(w)
             lin.weight.copy_(weight)
             lin.bias.copy_(torch.as_tensor(b))
         if policy.log_std is not None:
@@ -353,6 +346,17 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
 WIDEN_SAMPLE_STEPS = 50  # env steps (times n_envs) that measure the new inputs' normalisation
 
 
+def _new_inputs_stats(venv, act, old_size: int, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and variance of the inputs past ``old_size`` over ``steps`` steps of ``venv``
+    flown by ``act`` (the old policy: raw observations cut to its inputs -> actions)."""
+    sample = [venv.reset()]
+    for _ in range(steps):
+        venv.step_async(act(sample[-1][:, :old_size]))
+        sample.append(venv.step_wait()[0])
+    added = np.concatenate(sample)[:, old_size:]
+    return added.mean(axis=0), added.var(axis=0)
+
+
 def widen(old_model, old_vec, venv, cfg: TrainConfig, out: Path):
     """A fresh model and normalisation for ``venv`` (a longer observation than the old
     model's) that act exactly as the old ones: the old weights, zero on the new inputs.
@@ -363,7 +367,7 @@ def widen(old_model, old_vec, venv, cfg: TrainConfig, out: Path):
     old_size = old_model.observation_space.shape[0]
     new_size = venv.observation_space.shape[0]
     layout = get_layout(cfg.env.observation)
-    if not any(layout.fields[: len(lay.fields)] == lay.fields for lay in LAYOUTS.values() if lay.size == old_size):
+    if not any(layout.extends(lay) for lay in LAYOUTS.values() if lay.size == old_size):
         raise ConfigError(f"cannot widen a model of {old_size} inputs to {layout.name}: it does not extend theirs")
     vec = _new_normalisation(venv, cfg.ppo)
     model = _new_model(vec, cfg, out)
@@ -378,15 +382,13 @@ def widen(old_model, old_vec, venv, cfg: TrainConfig, out: Path):
         else:
             raise ConfigError(f"cannot widen {key}: {tuple(old.shape)} -> {tuple(new.shape)} (another network?)")
     model.policy.load_state_dict(state)
-    sample = [venv.reset()]
-    for _ in range(WIDEN_SAMPLE_STEPS):
-        action, _ = old_model.predict(old_vec.normalize_obs(sample[-1][:, :old_size]), deterministic=False)
-        venv.step_async(action)
-        sample.append(venv.step_wait()[0])
-    sample = np.concatenate(sample)[:, old_size:]
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return old_model.predict(old_vec.normalize_obs(obs), deterministic=False)[0]
+
     rms = vec.obs_rms
     rms.mean[:old_size], rms.var[:old_size] = old_vec.obs_rms.mean, old_vec.obs_rms.var
-    rms.mean[old_size:], rms.var[old_size:] = sample.mean(axis=0), sample.var(axis=0)
+    rms.mean[old_size:], rms.var[old_size:] = _new_inputs_stats(venv, act, old_size, WIDEN_SAMPLE_STEPS)
     rms.count = old_vec.obs_rms.count
     vec.ret_rms = old_vec.ret_rms
     model.num_timesteps = old_model.num_timesteps
