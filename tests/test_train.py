@@ -179,16 +179,19 @@ def test_resume_from_the_shipped_policy_file(tmp_path):
     np.testing.assert_allclose(again.policy.log_std.detach().numpy(), cfg.ppo.log_std_init)  # the config's
     cfg_path.write_text(yaml.safe_dump({**cfg_dict, "env": TINY["env"]}))
     assert train.main(argv) == 2  # deck12 config, deckhistcmd26 file
-    cfg_path.write_text(yaml.safe_dump({**cfg_dict, "ppo": {**TINY["ppo"], "net_arch": [32, 32]}}))
-    with pytest.raises(train.ConfigError, match="network"):
-        train.run(train.load_train_config(cfg_path), tmp_path / "x", resume=SHIPPED_POLICY, progress_bar=False)
+    for narrower in ([32, 64], [64]):  # wider layers widen the file; narrower or fewer cannot hold it
+        cfg_path.write_text(yaml.safe_dump({**cfg_dict, "ppo": {**TINY["ppo"], "net_arch": narrower}}))
+        with pytest.raises(train.ConfigError, match="default.npz: a tanh network .* none narrower"):
+            train.run(train.load_train_config(cfg_path), tmp_path / "x", resume=SHIPPED_POLICY, progress_bar=False)
 
 
-def test_a_policy_file_widens_to_the_timed_layout_acting_as_before(tmp_path):
+@pytest.mark.parametrize("net_arch", [[64, 64], [128, 96]])
+def test_a_policy_file_widens_to_the_timed_layout_acting_as_before(tmp_path, net_arch):
     """A config whose layout extends the file's (deckhistcmdt27 over the shipped
     deckhistcmd26) widens the file: the same actions whatever the time input holds, and
     the time's normalisation measured over whole episodes (it spans seconds, not the
-    first step's zero)."""
+    first step's zero). Wider hidden layers than the file's ([128, 96] over its [64, 64])
+    act as before too, and their new units are live (not zero weights) so they can learn."""
     from dataclasses import asdict, replace
 
     from companion.policy import SHIPPED_POLICY
@@ -196,7 +199,9 @@ def test_a_policy_file_widens_to_the_timed_layout_acting_as_before(tmp_path):
 
     shipped = load_policy(SHIPPED_POLICY)
     cfg_path = tmp_path / "timed.yaml"
-    cfg_path.write_text(yaml.safe_dump({**TINY, "env": {**TINY["env"], "observation": "deckhistcmdt27-v1"}}))
+    ppo = {**TINY["ppo"], "net_arch": net_arch}
+    timed = {**TINY["env"], "observation": "deckhistcmdt27-v1"}
+    cfg_path.write_text(yaml.safe_dump({**TINY, "env": timed, "ppo": ppo}))
     cfg = train.load_train_config(cfg_path)
     cfg = replace(cfg, run=replace(cfg.run, critic_warmup_steps=0))
     venv = make_vec_env(16, **asdict(cfg.env))
@@ -207,6 +212,10 @@ def test_a_policy_file_widens_to_the_timed_layout_acting_as_before(tmp_path):
     np.testing.assert_allclose(sb3, shipped.act(obs[:, :26]), atol=1e-5)
     np.testing.assert_array_equal(vec.obs_rms.mean[:26], shipped.obs_mean)
     assert vec.obs_rms.mean[26] > 2.0 and vec.obs_rms.var[26] > 4.0
+    first, second = train._actor_linears(model)[:2]
+    new_units = first.weight[64:].detach()
+    assert first.weight.shape == (net_arch[0], 27) and float(new_units.abs().sum()) >= net_arch[0] - 64
+    assert second.weight.shape == (net_arch[1], net_arch[0])
 
 
 def test_training_is_seeded(trained, tmp_path):

@@ -309,10 +309,12 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
         raise ConfigError(
             f"{path}: layout {policy.layout}, the config's env.observation {cfg.env.observation} does not extend it"
         )
-    if hidden != tuple(cfg.ppo.net_arch) or policy.activation != cfg.ppo.activation:
+    arch = tuple(cfg.ppo.net_arch)
+    narrower = len(hidden) != len(arch) or any(a < h for a, h in zip(arch, hidden, strict=True))
+    if narrower or policy.activation != cfg.ppo.activation:
         raise ConfigError(
             f"{path}: a {policy.activation} network {list(hidden)}, the config's ppo is "
-            f"{cfg.ppo.activation} {list(cfg.ppo.net_arch)}"
+            f"{cfg.ppo.activation} {list(arch)} (as many layers, none narrower)"
         )
     vec = _new_normalisation(venv, cfg.ppo)
     if not vec.norm_obs or (policy.obs_clip, policy.obs_eps) != (float(vec.clip_obs), float(vec.epsilon)):
@@ -324,12 +326,11 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
         rms.mean[old.size :], rms.var[old.size :] = _new_inputs_stats(venv, policy.act, old.size, cfg.env.max_steps)
         venv.seed(cfg.run.seed)
     model = _new_model(vec, cfg, out)
+    if arch != hidden:
+        print(f"widening {path}: hidden layers {list(hidden)} -> {list(arch)}")
     with torch.no_grad():
         for lin, w, b in zip(_actor_linears(model), policy.weights, policy.biases, strict=True):
-            weight = torch.zeros_like(lin.weight)  # the shapes match but for the first layer's new inputs
-            weight[:, : w.shape[1]] = torch.as_tensor(w)
-            lin.weight.copy_(weight)
-            lin.bias.copy_(torch.as_tensor(b))
+            _embed_linear(lin, torch.as_tensor(w), torch.as_tensor(b))
         if policy.log_std is not None:
             model.policy.log_std.copy_(torch.as_tensor(policy.log_std))
             print(f"exploring with the file's log_std {np.round(policy.log_std, 2).tolist()}")
@@ -341,6 +342,18 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
         for param in frozen:
             param.requires_grad_(True)
     return model, vec
+
+
+def _embed_linear(lin, weight, bias) -> None:
+    """Put a smaller layer's ``weight`` ``(out, in)`` and ``bias`` into ``lin`` so that
+    its first ``out`` units compute exactly what they did: they get zero weight from the
+    new inputs (a longer layout's, or a widened layer's new units). The new units keep
+    their fresh initialisation, so they compute something and can learn, and the next
+    layer gives them zero weight in turn: the network's output is unchanged."""
+    out_units, in_units = weight.shape
+    lin.weight[:out_units] = 0.0
+    lin.weight[:out_units, :in_units] = weight
+    lin.bias[:out_units] = bias
 
 
 WIDEN_SAMPLE_STEPS = 50  # env steps (times n_envs) that measure the new inputs' normalisation
