@@ -27,7 +27,8 @@ stopped at descent gain 0.2 and kp 3.0, and chose both: pid-rel's success on tha
 
 ==========  =========================================================================
 ppo         a trained policy file (``companion.policy``): builds the observation its
-            layout names, runs the numpy actor, scales the action.
+            layout names, runs the numpy actor, scales the action; a file whose
+            ``horizontal`` is ``pd-v1`` flies N and E with pid-rel's PD instead.
 ==========  =========================================================================
 """
 
@@ -38,7 +39,13 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from companion.observation import ACCEL_LIMIT_NED_M_S2, CMD_HISTORY, action_to_accel, build_observation
+from companion.observation import (
+    ACCEL_LIMIT_NED_M_S2,
+    CMD_HISTORY,
+    action_to_accel,
+    build_observation,
+    fly_horizontal,
+)
 from companion.policy import Policy, load_policy
 
 D = 2
@@ -192,7 +199,8 @@ class PpoGuidance:
         return build_observation(self.policy.layout, *k, self._sent, self._elapsed_s)
 
     def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
-        accel = action_to_accel(self.policy.act(self.observe(k)))
+        obs = self.observe(k)
+        accel = fly_horizontal(self.policy.horizontal, obs, action_to_accel(self.policy.act(obs)))
         self._sent[:, 1:] = self._sent[:, :-1]
         self._sent[:, 0] = accel
         self._elapsed_s += dt_s

@@ -75,6 +75,24 @@ Three values in [-1, 1]: desired acceleration N, E, D, scaled by :func:`action_t
 to the VSQP hover limits ``ACCEL_LIMIT_NED_M_S2`` = (2.0, 2.0, 2.5) m/s^2. Horizontal
 2 m/s^2 needs about 11.5 deg of tilt, well inside the hover envelope of the VSQP's
 ANDI controller; vertically 2.5 m/s^2 keeps the thrust between 0.75 g and 1.25 g.
+
+Horizontal command (``HORIZONTAL_LAWS``)
+----------------------------------------
+Who flies north and east, named by the policy file (``horizontal``) and the env config:
+
+==========  ===============================================================================
+``policy``  the network's N and E outputs (the paper's; every file before 2026-12-16)
+``pd-v1``   :func:`horizontal_pd`: ``-1.0 rel_pos - 1.6 rel_vel`` (m/s^2, per axis, from
+            the observation's first six values, clipped to the limits), the PD of the
+            ``pid-rel`` baseline, critically damped on the vehicle model. The network's N
+            and E outputs are ignored; it flies the vertical axis only.
+==========  ===============================================================================
+
+Why ``pd-v1``: the policies trained on all three axes hold the vehicle 0.13-0.18 m off
+the pad centre at touchdown (mean ``d_xy``; ``pid-rel`` 0.0002), a bias that a 5x larger
+touchdown penalty on the offset did not move (docs/training_log.md): a 64x64 network
+shares its units between the horizontal and the vertical task, and the horizontal task
+is a linear one a PD solves exactly.
 """
 
 from __future__ import annotations
@@ -220,6 +238,28 @@ def build_observation(
             raise ValueError(f"layout {lay.name} needs the time guided")
         out[:, lay.slice("elapsed_s")] = np.minimum(np.reshape(elapsed_s, (n, 1)), ELAPSED_CAP_S)
     return out
+
+
+HORIZONTAL_LAWS = ("policy", "pd-v1")
+HORIZONTAL_PD_KP_1_S2, HORIZONTAL_PD_KD_1_S = 1.0, 1.6  # pid-rel's horizontal gains
+
+
+def horizontal_pd(obs: np.ndarray) -> np.ndarray:
+    """The ``pd-v1`` horizontal command ``(N, 2)`` (m/s^2, N E) from observations ``(N, size)``
+    of any layout (their first six values are the relative position and velocity)."""
+    obs = np.atleast_2d(obs)
+    accel = -HORIZONTAL_PD_KP_1_S2 * obs[:, REL_POS][:, :D] - HORIZONTAL_PD_KD_1_S * obs[:, REL_VEL][:, :D]
+    return np.clip(accel, -ACCEL_LIMIT_NED_M_S2[:D], ACCEL_LIMIT_NED_M_S2[:D])
+
+
+def fly_horizontal(horizontal: str, obs: np.ndarray, accel_ned_m_s2: np.ndarray) -> np.ndarray:
+    """``accel_ned_m_s2`` ``(N, 3)`` with its N and E replaced, in place, as ``horizontal``
+    (one of ``HORIZONTAL_LAWS``) says; the array is returned."""
+    if horizontal == "pd-v1":
+        accel_ned_m_s2[:, :D] = horizontal_pd(obs)
+    elif horizontal != "policy":
+        raise ValueError(f"unknown horizontal law {horizontal!r}; known: {', '.join(HORIZONTAL_LAWS)}")
+    return accel_ned_m_s2
 
 
 def action_to_accel(action: np.ndarray) -> np.ndarray:

@@ -17,6 +17,9 @@ key                    content
 ``config_json``        the resolved training config, for the record
 ``log_std``            optional: the actor's trained log standard deviation (3 values),
                        not used here; ``vsqp-train --resume FILE`` explores with it
+``horizontal``         optional: who flies N and E, ``policy`` (absent: the network)
+                       or ``pd-v1`` (``companion.observation.horizontal_pd``; the
+                       network's N and E outputs are ignored). Since 2026-12-16.
 =====================  ==============================================================
 
 The forward pass is SB3's deterministic ``predict``: normalise, MLP, action mean,
@@ -33,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.observation import ACCEL_LIMIT_NED_M_S2, ACTION_DIM, get_layout
+from companion.observation import ACCEL_LIMIT_NED_M_S2, ACTION_DIM, HORIZONTAL_LAWS, get_layout
 
 FORMAT = "vsqp-policy-v1"
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
@@ -61,8 +64,14 @@ class Policy:
     path: str = ""
     log_std: np.ndarray | None = None
     """The trained exploration noise (files since 2026-12-16), for a fine-tune; None if absent."""
+    horizontal: str = "policy"
+    """Who flies north and east (``companion.observation.HORIZONTAL_LAWS``)."""
 
     def __post_init__(self) -> None:
+        if self.horizontal not in HORIZONTAL_LAWS:
+            raise PolicyFileError(
+                f"{self.path}: unknown horizontal law {self.horizontal!r}; known: {', '.join(HORIZONTAL_LAWS)}"
+            )
         size = get_layout(self.layout).size
         if self.weights[0].shape[1] != size or self.obs_mean.shape != (size,) or self.obs_var.shape != (size,):
             raise PolicyFileError(f"{self.path}: network input does not match layout {self.layout} ({size} values)")
@@ -115,6 +124,7 @@ def save_policy(path: str | Path, policy: Policy) -> Path:
         "accel_limit": ACCEL_LIMIT_NED_M_S2,
         "config_digest": np.array(policy.config_digest),
         "config_json": np.array(policy.config_json),
+        "horizontal": np.array(policy.horizontal),
     }
     if policy.log_std is not None:
         arrays["log_std"] = np.asarray(policy.log_std, dtype=np.float32)
@@ -171,6 +181,7 @@ def load_policy(path: str | Path = SHIPPED_POLICY) -> Policy:
             config_json=str(data["config_json"]),
             path=str(path),
             log_std=data["log_std"].astype(np.float64) if "log_std" in data else None,
+            horizontal=str(data["horizontal"]) if "horizontal" in data else "policy",
         )
     except KeyError as exc:
         raise PolicyFileError(f"{path}: missing entry {exc.args[0]!r}") from None

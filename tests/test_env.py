@@ -276,14 +276,35 @@ def test_heave_history_is_the_pads_past_as_the_companion_interpolates_it(ship):
 def test_the_policy_law_sees_what_the_env_observes(layout, delay):
     """PpoGuidance builds its observation from what guidance is shown plus its own memory
     of the commands it gave; for every layout that is the env's observation, step by step."""
+    _law_against_env(layout, delay, "policy")
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.05])
+def test_a_pd_horizontal_is_flown_alike_by_the_law_and_the_env(delay):
+    """A ``pd-v1`` policy: the law replaces the network's N and E with the PD on what it
+    observes, the env (training) replaces the action's N and E on its last observation;
+    the two fly the same commands, step by step."""
+    _law_against_env("deckhistcmdt27-v1", delay, "pd-v1")
+
+
+def _law_against_env(layout: str, delay: float, horizontal: str) -> None:
+    from dataclasses import replace
+
     from companion.guidance import PpoGuidance
-    from companion.observation import get_layout
+    from companion.observation import get_layout, horizontal_pd
     from companion.policy import Policy
 
     size, rng = get_layout(layout).size, np.random.default_rng(2)
     w = (rng.normal(size=(16, size)) * 0.3, rng.normal(size=(3, 16)))
     policy = Policy(layout, "tanh", w, (np.zeros(16), np.zeros(3)), np.zeros(size), np.ones(size), 10.0, 1e-8)
-    cfg = EnvConfig(ship="seastate:4", observation=layout, obs_delay_s=(delay, delay), action_delay_s=(delay, delay))
+    policy = replace(policy, horizontal=horizontal)
+    cfg = EnvConfig(
+        ship="seastate:4",
+        observation=layout,
+        obs_delay_s=(delay, delay),
+        action_delay_s=(delay, delay),
+        horizontal=horizontal,
+    )
     core = LandingCore(3, cfg, seeds=[1, 2, 3])
     core.reset_envs(np.arange(3))
     law = PpoGuidance(policy, 3)
@@ -291,7 +312,11 @@ def test_the_policy_law_sees_what_the_env_observes(layout, delay):
     for _ in range(20):
         np.testing.assert_allclose(law.observe(core.seen()), core.obs, atol=1e-5)
         accel = law.accel(core.seen(), cfg.dt_s)
-        core.step(accel_to_action(accel))
+        action = accel_to_action(accel)
+        if horizontal == "pd-v1":
+            np.testing.assert_allclose(accel[:, :2], horizontal_pd(core.obs), atol=1e-6)
+            action[:, :2] = rng.uniform(-1, 1, (3, 2))  # the env ignores the action's N and E
+        core.step(action)
     if get_layout(layout).has("prev_cmd_ned"):
         sent = core.obs[:, get_layout(layout).slice("prev_cmd_ned")]
         np.testing.assert_allclose(sent[:, :3], accel, atol=1e-5)

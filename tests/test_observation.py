@@ -84,3 +84,29 @@ def test_action_scaling_clips_and_inverts():
     assert a[0, 1] == -2.0  # input untouched
     np.testing.assert_allclose(accel_to_action(acc), [[0.5, -1.0, 1.0]])
     np.testing.assert_allclose(action_to_accel(np.ones(3)), ACCEL_LIMIT_NED_M_S2)
+
+
+def test_the_pd_horizontal_centres_on_the_relative_state():
+    """``pd-v1``: -1.0 rel_pos - 1.6 rel_vel on N and E, clipped to the limits; the
+    vertical command untouched; an unknown law is refused."""
+    from companion.observation import fly_horizontal, horizontal_pd
+
+    obs = build_observation(
+        "deck12-v1",
+        [[0.5, -0.25, -3.0]],
+        [[0.1, 0.0, 0.4]],
+        np.zeros((1, 3)),
+        np.zeros((1, 3)),
+        np.zeros((1, 3)),
+        np.zeros((1, 3)),
+    )
+    np.testing.assert_allclose(horizontal_pd(obs), [[-0.5 - 0.16, 0.25]], atol=1e-6)
+    far = obs.copy()
+    far[0, 0] = 30.0
+    assert horizontal_pd(far)[0, 0] == -ACCEL_LIMIT_NED_M_S2[0]
+    accel = np.array([[1.0, 1.0, -2.0]])
+    assert fly_horizontal("policy", obs, accel.copy()).tolist() == accel.tolist()
+    flown = fly_horizontal("pd-v1", obs, accel.copy())
+    assert flown[0, 2] == -2.0 and np.allclose(flown[:, :2], horizontal_pd(obs))
+    with pytest.raises(ValueError, match="unknown horizontal law 'lqr'"):
+        fly_horizontal("lqr", obs, accel)

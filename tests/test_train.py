@@ -179,6 +179,13 @@ def test_resume_from_the_shipped_policy_file(tmp_path):
     np.testing.assert_allclose(again.policy.log_std.detach().numpy(), cfg.ppo.log_std_init)  # the config's
     cfg_path.write_text(yaml.safe_dump({**cfg_dict, "env": TINY["env"]}))
     assert train.main(argv) == 2  # deck12 config, deckhistcmd26 file
+    pd_file = save_policy(tmp_path / "pd.npz", replace(shipped, horizontal="pd-v1"))
+    with pytest.raises(train.ConfigError, match="pd.npz: its N and E are flown by pd-v1"):
+        train.from_policy_file(pd_file, venv, cold, tmp_path / "m4")  # the config's network would fly them
+    pd_cfg = replace(cold, env=replace(cold.env, horizontal="pd-v1"))
+    model, vec = train.from_policy_file(SHIPPED_POLICY, venv, pd_cfg, tmp_path / "m5")
+    assert train.export_policy(model, vec, pd_cfg, tmp_path / "pd_out.npz").horizontal == "pd-v1"
+    assert load_policy(tmp_path / "pd_out.npz").horizontal == "pd-v1"
     for narrower in ([32, 64], [64]):  # wider layers widen the file; narrower or fewer cannot hold it
         cfg_path.write_text(yaml.safe_dump({**cfg_dict, "ppo": {**TINY["ppo"], "net_arch": narrower}}))
         with pytest.raises(train.ConfigError, match="default.npz: a tanh network .* none narrower"):
@@ -289,6 +296,16 @@ def test_policy_file_is_checked(trained, tmp_path):
         np.savez(tmp_path / "noise.npz", **data)
         with pytest.raises(PolicyFileError, match=why):
             load_policy(tmp_path / "noise.npz")
+    assert policy.horizontal == "policy"  # trained flying all three axes, and the file says so
+    assert load_policy(save_policy(tmp_path / "pd.npz", replace(policy, horizontal="pd-v1"))).horizontal == "pd-v1"
+    data["log_std"] = policy.log_std
+    del data["horizontal"]  # a file from before the key: the network flies every axis
+    np.savez(tmp_path / "old.npz", **data)
+    assert load_policy(tmp_path / "old.npz").horizontal == "policy"
+    data["horizontal"] = np.array("lqr")
+    np.savez(tmp_path / "lqr.npz", **data)
+    with pytest.raises(PolicyFileError, match="lqr.npz: unknown horizontal law 'lqr'"):
+        load_policy(tmp_path / "lqr.npz")
 
 
 def test_vsqp_eval_json_plots_and_same_episodes(trained, tmp_path, capsys):

@@ -110,8 +110,10 @@ from companion.observation import (
     ACTION_DIM,
     CMD_HISTORY,
     HEAVE_LAGS_S,
+    HORIZONTAL_LAWS,
     action_to_accel,
     build_observation,
+    fly_horizontal,
     get_layout,
 )
 from sitl.ship import PadState, PaperShipConfig, make_ship
@@ -140,6 +142,10 @@ class EnvConfig:
     ship: str | tuple[str, ...] = "paper-train"
     """Ship scenario (see :func:`make_ship`), or several to draw from per episode."""
     observation: str = "paper9-v1"
+    horizontal: str = "policy"
+    """Who flies N and E (``companion.observation.HORIZONTAL_LAWS``): ``policy``, the
+    action's N and E; ``pd-v1``, the PD on what the policy observed, its N and E ignored
+    (the policy file it exports says so, and the companion flies it the same way)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     paper_ship: PaperShipConfig = field(default_factory=PaperShipConfig)
     model_order: int = 4
@@ -189,6 +195,8 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         get_layout(self.observation)
+        if self.horizontal not in HORIZONTAL_LAWS:
+            raise ValueError(f"horizontal must be one of {', '.join(HORIZONTAL_LAWS)}, got {self.horizontal!r}")
         if self.pad_observation not in ("beacon", "exact"):
             raise ValueError(f"pad_observation must be 'beacon' or 'exact', got {self.pad_observation!r}")
         if not (self.dt_s > 0 and self.max_episode_s >= self.dt_s):
@@ -418,6 +426,8 @@ class LandingCore:
         """Advance every slot by one guidance step; returns the per-slot step result."""
         cfg = self.cfg
         accel_des = action_to_accel(np.reshape(action, (self.n, ACTION_DIM)))
+        if cfg.horizontal != "policy":  # on what the policy saw: the last observation
+            fly_horizontal(cfg.horizontal, self.obs, accel_des)
         if self.sent is not None:
             self.sent[:, 1:] = self.sent[:, :-1]
             self.sent[:, 0] = accel_des

@@ -224,6 +224,7 @@ def export_policy(model, vecnorm, cfg: TrainConfig, path: Path):
         config_digest=cfg.digest(),
         config_json=json.dumps(cfg.to_dict(), sort_keys=True),
         log_std=model.policy.log_std.detach().cpu().numpy().astype(np.float64),
+        horizontal=cfg.env.horizontal,
     )
     save_policy(path, policy)
     return policy
@@ -315,6 +316,11 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
         raise ConfigError(
             f"{path}: a {policy.activation} network {list(hidden)}, the config's ppo is "
             f"{cfg.ppo.activation} {list(arch)} (as many layers, none narrower)"
+        )
+    if policy.horizontal != "policy" and cfg.env.horizontal == "policy":
+        raise ConfigError(
+            f"{path}: its N and E are flown by {policy.horizontal}, untrained in the network; "
+            f"the config's env.horizontal is policy"
         )
     vec = _new_normalisation(venv, cfg.ppo)
     if not vec.norm_obs or (policy.obs_clip, policy.obs_eps) != (float(vec.clip_obs), float(vec.epsilon)):
