@@ -65,7 +65,8 @@ actions it was given.
 Without it a policy cannot tell a hover that has just begun from one about to run out
 of time. With it the env ends an episode at its step limit instead of truncating it
 (``training.env``); fine-tunes without both drifted into hovering to the time limit
-within 4M steps, with both 4M steps later (docs/training_log.md). The guidance law
+within 4M steps, with both 4M steps later, and with both and a discount of 0.995 not
+in 8M (docs/training_log.md). The guidance law
 counts its own steps (the companion's hold
 ticks do not count), the env its episode time.
 
