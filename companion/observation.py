@@ -253,13 +253,18 @@ def horizontal_pd(obs: np.ndarray) -> np.ndarray:
     return np.clip(accel, -ACCEL_LIMIT_NED_M_S2[:D], ACCEL_LIMIT_NED_M_S2[:D])
 
 
+def check_horizontal(horizontal: str) -> str:
+    """``horizontal`` if it is one of ``HORIZONTAL_LAWS``, else a ValueError naming it."""
+    if horizontal not in HORIZONTAL_LAWS:
+        raise ValueError(f"unknown horizontal law {horizontal!r}; known: {', '.join(HORIZONTAL_LAWS)}")
+    return horizontal
+
+
 def fly_horizontal(horizontal: str, obs: np.ndarray, accel_ned_m_s2: np.ndarray) -> np.ndarray:
     """``accel_ned_m_s2`` ``(N, 3)`` with its N and E replaced, in place, as ``horizontal``
     (one of ``HORIZONTAL_LAWS``) says; the array is returned."""
-    if horizontal == "pd-v1":
+    if check_horizontal(horizontal) == "pd-v1":
         accel_ned_m_s2[:, :D] = horizontal_pd(obs)
-    elif horizontal != "policy":
-        raise ValueError(f"unknown horizontal law {horizontal!r}; known: {', '.join(HORIZONTAL_LAWS)}")
     return accel_ned_m_s2
 
 

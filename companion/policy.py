@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.observation import ACCEL_LIMIT_NED_M_S2, ACTION_DIM, HORIZONTAL_LAWS, get_layout
+from companion.observation import ACCEL_LIMIT_NED_M_S2, ACTION_DIM, check_horizontal, get_layout
 
 FORMAT = "vsqp-policy-v1"
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
@@ -68,10 +68,10 @@ class Policy:
     """Who flies north and east (``companion.observation.HORIZONTAL_LAWS``)."""
 
     def __post_init__(self) -> None:
-        if self.horizontal not in HORIZONTAL_LAWS:
-            raise PolicyFileError(
-                f"{self.path}: unknown horizontal law {self.horizontal!r}; known: {', '.join(HORIZONTAL_LAWS)}"
-            )
+        try:
+            check_horizontal(self.horizontal)
+        except ValueError as exc:
+            raise PolicyFileError(f"{self.path}: {exc}") from None
         size = get_layout(self.layout).size
         if self.weights[0].shape[1] != size or self.obs_mean.shape != (size,) or self.obs_var.shape != (size,):
             raise PolicyFileError(f"{self.path}: network input does not match layout {self.layout} ({size} values)")

@@ -110,9 +110,9 @@ from companion.observation import (
     ACTION_DIM,
     CMD_HISTORY,
     HEAVE_LAGS_S,
-    HORIZONTAL_LAWS,
     action_to_accel,
     build_observation,
+    check_horizontal,
     fly_horizontal,
     get_layout,
 )
@@ -195,8 +195,7 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         get_layout(self.observation)
-        if self.horizontal not in HORIZONTAL_LAWS:
-            raise ValueError(f"horizontal must be one of {', '.join(HORIZONTAL_LAWS)}, got {self.horizontal!r}")
+        check_horizontal(self.horizontal)
         if self.pad_observation not in ("beacon", "exact"):
             raise ValueError(f"pad_observation must be 'beacon' or 'exact', got {self.pad_observation!r}")
         if not (self.dt_s > 0 and self.max_episode_s >= self.dt_s):
@@ -426,8 +425,7 @@ class LandingCore:
         """Advance every slot by one guidance step; returns the per-slot step result."""
         cfg = self.cfg
         accel_des = action_to_accel(np.reshape(action, (self.n, ACTION_DIM)))
-        if cfg.horizontal != "policy":  # on what the policy saw: the last observation
-            fly_horizontal(cfg.horizontal, self.obs, accel_des)
+        fly_horizontal(cfg.horizontal, self.obs, accel_des)  # on what the policy saw: the last observation
         if self.sent is not None:
             self.sent[:, 1:] = self.sent[:, :-1]
             self.sent[:, 0] = accel_des

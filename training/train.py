@@ -336,7 +336,8 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
         print(f"widening {path}: hidden layers {list(hidden)} -> {list(arch)}")
     with torch.no_grad():
         for lin, w, b in zip(_actor_linears(model), policy.weights, policy.biases, strict=True):
-            _embed_linear(lin, torch.as_tensor(w), torch.as_tensor(b))
+            _embed(lin.weight, torch.as_tensor(w))
+            lin.bias[: len(b)] = torch.as_tensor(b)
         if policy.log_std is not None:
             model.policy.log_std.copy_(torch.as_tensor(policy.log_std))
             print(f"exploring with the file's log_std {np.round(policy.log_std, 2).tolist()}")
@@ -350,16 +351,16 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
     return model, vec
 
 
-def _embed_linear(lin, weight, bias) -> None:
-    """Put a smaller layer's ``weight`` ``(out, in)`` and ``bias`` into ``lin`` so that
+def _embed(new, old) -> None:
+    """Put a smaller layer's weight ``old`` ``(out, in)`` into ``new`` in place, so that
     its first ``out`` units compute exactly what they did: they get zero weight from the
-    new inputs (a longer layout's, or a widened layer's new units). The new units keep
-    their fresh initialisation, so they compute something and can learn, and the next
-    layer gives them zero weight in turn: the network's output is unchanged."""
-    out_units, in_units = weight.shape
-    lin.weight[:out_units] = 0.0
-    lin.weight[:out_units, :in_units] = weight
-    lin.bias[:out_units] = bias
+    new inputs (a longer layout's, or a widened layer's new units). Rows past ``out`` (a
+    widened layer's new units) keep their fresh initialisation, so they compute
+    something and can learn, and the next layer gives them zero weight in turn: the
+    network's output is unchanged."""
+    out_units, in_units = old.shape
+    new[:out_units] = 0.0
+    new[:out_units, :in_units] = old
 
 
 WIDEN_SAMPLE_STEPS = 50  # env steps (times n_envs) that measure the new inputs' normalisation
@@ -396,8 +397,7 @@ def widen(old_model, old_vec, venv, cfg: TrainConfig, out: Path):
         if new.shape == old.shape:
             new.copy_(old)
         elif new.ndim == 2 and new.shape[0] == old.shape[0] and new.shape[1] == new_size and old.shape[1] == old_size:
-            new.zero_()
-            new[:, :old_size] = old  # an input layer: the new inputs start unused
+            _embed(new, old)  # an input layer: the new inputs start unused
         else:
             raise ConfigError(f"cannot widen {key}: {tuple(old.shape)} -> {tuple(new.shape)} (another network?)")
     model.policy.load_state_dict(state)
