@@ -60,16 +60,22 @@ class VehicleClock:
     """Vehicle time from ``time_boot_ms`` and the local monotonic clock.
 
     ``sync(boot_s, mono_s)`` on every vehicle message. The clock runs at ``speedup``
-    (the SITL's ``SIM_SPEEDUP``, 1 on a real autopilot) until a wall second of messages
-    is in, then at the rate measured over the last few seconds (a SITL that cannot keep
-    its speed-up runs slower than it says). ``now(mono_s)`` is ``mono_s * rate + c`` with ``c`` the
-    largest ``boot - mono * rate`` of the recent messages: arrival delays only make it
+    (the SITL's ``SIM_SPEEDUP``, 1 on a real autopilot) until ``MIN_SPAN_S`` of wall time
+    of messages is in, then at the rate fitted (least squares) to the last ``RATE_SPAN_S``
+    of wall time: a SITL that cannot keep its speed-up runs slower than it says, and one
+    whose CPU is taken slows from one moment to the next. ``now(mono_s)`` is
+    ``mono_s * rate + c`` with ``c`` the largest ``boot - mono * rate`` of the messages
+    stamped in the last ``OFFSET_SPAN_S`` of vehicle time: arrival delays only make it
     smaller, so the largest is the delay-free one, and the jitter of arrivals (which a
-    speed-up multiplies) stays out. Never runs backwards.
+    speed-up multiplies) stays out. The span is short because a rate still catching up
+    with a slowed SITL errs by the span times the rate's error: with a second of stamps,
+    a 10x SITL slowed to 5x read every fresh message as 1.5 s old. Never runs backwards.
     """
 
-    WINDOW = 60
-    MIN_SPAN_S = 1.0  # wall seconds of messages before the measured rate is trusted
+    OFFSET_SPAN_S = 0.1  # vehicle seconds of stamps the offset is the upper envelope of
+    RATE_SPAN_S = 0.5  # wall seconds of messages the rate is fitted to
+    RATE_STEP_S = 0.05  # wall spacing of the points of that fit
+    MIN_SPAN_S = 0.4  # wall seconds of messages before the fitted rate is trusted
 
     def __init__(self, speedup: float = 1.0):
         self.speedup = speedup
@@ -104,17 +110,23 @@ class VehicleClock:
             self._last = -math.inf
         self._jumps.clear()
         self._samples.append((mono_s, boot_s))
-        if len(self._samples) > self.WINDOW:
-            self._samples.pop(0)
-        if not self._history or mono_s - self._history[-1][0] >= 0.1:
+        newest = max(b for _, b in self._samples)
+        self._samples = [x for x in self._samples if x[1] >= newest - self.OFFSET_SPAN_S]
+        if not self._history or mono_s - self._history[-1][0] >= self.RATE_STEP_S:
             self._history.append((mono_s, boot_s))
-            if len(self._history) > 50:
-                self._history.pop(0)
-        (m0, b0), (m1, b1) = self._history[0], self._history[-1]
-        measured = (b1 - b0) / (m1 - m0) if m1 - m0 >= self.MIN_SPAN_S else None
-        self._rate = measured if measured and measured > 0 else self.speedup
+            self._history = [x for x in self._history if mono_s - x[0] <= self.RATE_SPAN_S]
+            self._rate = self._fitted_rate()
         self._offset = max(b - m * self._rate for m, b in self._samples)
         return True
+
+    def _fitted_rate(self) -> float:
+        """Vehicle seconds per wall second over the recent points; the nominal speed-up
+        until they span ``MIN_SPAN_S`` (or if the fit is not a forward-running clock)."""
+        mono, boot = np.array(self._history).T
+        if mono[-1] - mono[0] < self.MIN_SPAN_S:
+            return self.speedup
+        slope = float(np.polyfit(mono - mono[0], boot - boot[0], 1)[0])
+        return slope if math.isfinite(slope) and slope > 0 else self.speedup
 
     def now(self, mono_s: float, keep: bool = True) -> float:
         if self._offset is None:

@@ -371,6 +371,64 @@ def test_vehicle_clock_ignores_arrival_jitter_and_measures_the_rate():
     assert clock.now(mono) == pytest.approx(2999 * 0.02 + 0.04, abs=0.03)  # jitter x 40 would be 0.4 s
 
 
+def vehicle_stream(pace, wall_s, rng, jitter_s=0.001):
+    """(stamp, arrival) of a 20 Hz tick of three vehicle messages from a SITL whose pace
+    (vehicle seconds per wall second) is ``pace(wall)``, over ``wall_s`` wall seconds."""
+    boot = wall = 0.0
+    while wall < wall_s:
+        for _ in range(3):
+            yield boot, wall + rng.exponential(jitter_s)
+        wall += 0.05 / pace(wall)
+        boot += 0.05
+
+
+def ages_read(clock, stream):
+    """(arrival, age of the newest state just before it) over a stream of (stamp, arrival)."""
+    ages, newest = [], -math.inf
+    for boot, arrival in stream:
+        if clock.synced:
+            ages.append((arrival, clock.now(arrival) - newest))
+        clock.sync(boot, arrival)
+        newest = max(newest, boot)
+    return ages
+
+
+def test_vehicle_clock_follows_a_sitl_that_slows_down():
+    """A SITL at 10x whose CPU is taken (CI's two cores) runs at 5x from one moment on: the
+    clock must follow its pace, or each fresh message reads as stale and the companion holds,
+    then aborts (seen: "vehicle state 1.51 s old; ship beacon 1.51 s old")."""
+    from companion.estimator import VehicleClock
+
+    clock = VehicleClock(speedup=10.0)
+    ages = ages_read(clock, vehicle_stream(lambda w: 10.0 if w < 3.0 else 5.0, 6.0, np.random.default_rng(2)))
+    assert clock.rate == pytest.approx(5.0, rel=0.03)
+    # The first gaps at the new pace read up to twice as long (0.1 s for 0.05 s), then the
+    # fit follows: never near the near-deck stale limit of 0.3 s.
+    assert max(age for wall, age in ages if wall > 3.0) < 0.25
+    assert max(age for wall, age in ages if wall > 3.5) < 0.1
+
+
+def test_vehicle_clock_after_a_stall_of_the_sitl():
+    """The SITL stops for 0.15 s of wall time (1.5 s at 10x) and then catches up in a burst:
+    the state is stale during the stall (a real outage, as the vehicle sees it), and fresh
+    again once the burst is in, without the clock running ahead afterwards."""
+    from companion.estimator import VehicleClock
+
+    def burst():  # each 20 Hz tick due at 10x; none sent in 2.0-2.15 s, then the backlog
+        rng = np.random.default_rng(3)
+        for k in range(800):
+            due = 0.005 * k
+            sent = max(due, 2.15 + 0.0001 * (k - 400)) if due >= 2.0 else due
+            for _ in range(3):
+                yield 0.05 * k, sent + rng.exponential(0.001)
+
+    clock = VehicleClock(speedup=10.0)
+    ages = ages_read(clock, burst())
+    assert max(age for _, age in ages) > 1.0  # the stall was seen
+    assert max(age for wall, age in ages if wall > 2.6) < 0.2
+    assert clock.rate == pytest.approx(10.0, rel=0.03)
+
+
 def test_beacon_stamps_mapped_onto_vehicle_time():
     from companion.estimator import ClockOffset
 
