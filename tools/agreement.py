@@ -10,8 +10,7 @@ record with the same number of episodes, and prints both summaries and the gap i
         [--speedup 1] [--json docs/agreement.json]
 
 Real time by default: a faster SITL stretches every wall-clock delay of the loop
-(docs/reliability.md), and at ``--speedup 50`` a 2-core machine no longer keeps up (every
-landing ends in the companion's abort on a stale state).
+(docs/reliability.md); at ``--speedup 50`` a 2-core machine lands 14 of 20 (docs/results.md).
 """
 
 from __future__ import annotations

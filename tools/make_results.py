@@ -296,9 +296,12 @@ def main(argv: list[str] | None = None) -> int:
             "",
             "`agreement.json` flies the SITL in real time (`--speedup 1`), `agreement_x10.json` at `--speedup "
             "10`: a faster SITL stretches every wall-clock delay of the loop (docs/reliability.md). At "
-            "`--speedup 50` this 2-core machine no longer keeps up: every landing ended in the companion's "
-            "abort on a stale state (4 of 4 on 2026-12-16). On the paper's model compare the clean-link cell "
-            "of `docs/reliability.md` with (a) above.",
+            "`--speedup 50` (`python -m tools.agreement --episodes 20 --speedup 50`) it landed 14 of 20, with 3 "
+            "crashes and 3 aborts, and a mean v_rel_z of 0.33 m/s against `vsqp-eval`'s 0.13 on the same 20: "
+            "there each wall-clock delay counts fifty times. Until the companion's clock followed a SITL that "
+            "cannot keep its speed-up, every landing there ended in an abort on a falsely stale state (4 of 4, "
+            "2026-12-16). On the paper's model compare the clean-link cell of `docs/reliability.md` with (a) "
+            "above.",
         ]
         if any("judge" not in a["eval"] for _, a in rows):
             note = "The `vsqp-eval` rows of a file without a `judge` field judge the touchdown at the step's end."
