@@ -7,9 +7,10 @@
 # Validation (seed 10000, judged at contact, the same episodes), against the shipped policy
 # (contact_tune.yaml): paper 88.2 % (86.6), sea state 5 93.8 % (92.0; a two-sided sign test
 # on the episodes only one of them lands: 11 against 2, p = 0.022), USV 99.7 % (99.3),
-# Spotter 97.0 % (98.0). Over the SITL and the companion it was not better (the fault
-# matrix's clean cell 15 of 20 landings with 3 unsafe, the shipped file 17 with 0), so it
-# is not shipped. docs/training_log.md.
+# Spotter 97.0 % (98.0). Over the SITL and the companion it lands worse: the fault matrix's
+# clean cell, 60 landings on the same seeds, 48 with 8 unsafe against the shipped file's 55
+# with 0 (7 seeds only the shipped file lands, none only g1: p = 0.02). Not shipped.
+# docs/training_log.md.
 #   vsqp-train --config training/configs/gamma_tune.yaml --resume runs/contact_tune/policy.npz --out runs/gamma_tune
 env:
   ship: [paper-train, paper-train, paper-train, 'seastate:2', 'seastate:3', 'seastate:4', 'seastate:5']
