@@ -121,6 +121,7 @@ class Companion:
         self.mode: int | None = None
         self.armed = False
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
+        self.disarm_accepted = False  # the autopilot accepted the disarm sent at a contact
         self.seen: dict[str, float] = {}  # message kind -> vehicle time last seen
         self.counts: dict[str, int] = {"foreign": 0, "rejected": 0, "setpoints": 0, "velocity_setpoints": 0}
         self.speedup_known = False
@@ -217,6 +218,10 @@ class Companion:
             self.round_trip.on_reply(msg.ts1, mono_s, self.clock.rate)
         elif mtype == "STATUSTEXT":
             self.log(f"vehicle: {msg.text}")
+        elif mtype == "COMMAND_ACK" and msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            # the disarm sent at a contact: accepted, the autopilot holds the vehicle landed
+            accepted = msg.result == mavlink.MAV_RESULT_ACCEPTED
+            self.disarm_accepted = accepted and self.supervisor.phase == Phase.TOUCHDOWN
 
     def _note_rejection(self, what: str) -> None:
         """Log a rejected message: the first ten, then every hundredth (counts are in the summary)."""
@@ -298,6 +303,36 @@ class Companion:
         while now_s - self.recent_samples[0]["t"] > self.IMPACT_WINDOW_S:
             self.recent_samples.popleft()
         self.last_height_m = height
+
+    FALSE_CONTACT_M = 0.25  # this far over the pad after a contact, the autopilot airborne: none
+    CONFIRM_S = 1.0  # vehicle seconds after a contact to wait for the autopilot's word
+
+    def _contact_confirmed(self) -> bool:
+        """The autopilot says the vehicle is down: its landed state, or disarmed (the
+        disarm sent at the contact accepted, which ArduPilot and PX4 refuse in flight, or
+        a crash)."""
+        return self.disarm_accepted or not self.armed or self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+
+    def _height_if_clear(self, now_s: float) -> float | None:
+        """The vehicle's height over the pad if a contact read from the estimates did not
+        hold: it is more than FALSE_CONTACT_M over the pad again. The beacon's pad is a few
+        cm off at times, so a vehicle creeping down just over the deck could read as on it,
+        and the zero target sent at the contact then left it hovering in reach of the deck.
+        The margin is well above that error, so a vehicle carried by the deck stays down."""
+        pad = self.ship.state(now_s)
+        if pad is None:
+            return None
+        height = float(pad.pos_ned_m[2] - self.vehicle.pos[2])
+        return height if height > self.FALSE_CONTACT_M else None
+
+    def _resume_landing(self, now_s: float, height_m: float) -> None:
+        """Back to the landing after a contact that did not hold, on its first clock (the
+        time limit still counts from the landing's start)."""
+        self.supervisor.events["false_contact"] += 1
+        self._say(mavlink.MAV_SEVERITY_WARNING, f"Companion: no contact ({height_m:.2f} m up), landing on")
+        self.touchdown = None
+        self.last_height_m = height_m
+        self.supervisor.enter(Phase.LANDING, self.guidance_start_s if self.guidance_start_s is not None else now_s)
 
     def _judge_impact(self) -> None:
         """The impact from the vehicle's own velocity, where it can be had: on the deck the
@@ -400,6 +435,13 @@ class Companion:
         if phase == Phase.TOUCHDOWN:
             if self.touchdown is not None and now < self.supervisor.phase_since_s + self.SETTLE_S:
                 return  # samples of the vehicle on the deck still coming: they give the impact
+            if not self._contact_confirmed():
+                clear = self._height_if_clear(now)
+                if clear is not None:
+                    self._resume_landing(now, clear)
+                    return
+                if now < self.supervisor.phase_since_s + self.CONFIRM_S:
+                    return  # the autopilot has not said landed yet, nor has the vehicle flown clear
             self._judge_impact()
             td = self.touchdown
             self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: impact {td.v_rel_z:.2f} m/s ({td.impact_from})")
@@ -582,6 +624,7 @@ class Companion:
     def _touchdown(self, now: float) -> None:
         td = self.touchdown
         self._send(np.zeros(3), now)  # an acceleration target persists: cancel it first
+        self.disarm_accepted = False
         self.supervisor.enter(Phase.TOUCHDOWN, now)
         self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
         self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: touchdown, d_xy {td.d_xy:.2f} m")

@@ -102,6 +102,7 @@ class Supervisor:
             "geofence": 0,
             "time_limit": 0,
             "approach": 0,
+            "false_contact": 0,  # a touchdown read from the estimates that the vehicle then flew clear of
         }
 
     def enter(self, phase: Phase, now_s: float) -> None:

@@ -357,6 +357,85 @@ def test_touchdown_ends_with_summary_and_disarm():
     assert np.allclose(out.setpoints[-1][1], 0.0)  # the persistent acceleration target cancelled
 
 
+def test_a_contact_that_does_not_hold_resumes_the_landing():
+    """The estimates put the vehicle on the pad for one sample (the beacon's pad a few cm
+    off), but then it is 0.4 m up and the autopilot still armed and airborne: no
+    touchdown, the landing goes on (it used to end there, the vehicle left hovering over
+    the deck), and a real contact later ends it."""
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+    world.run(3.0)
+    assert comp.supervisor.phase == Phase.LANDING
+    world.veh[0] = np.array([0.0, 0.0, 0.01])  # read as 1 cm into the deck
+    world.step()
+    world.veh[0] = np.array([0.0, 0.0, -0.4])
+    world.run(0.6)
+    assert comp.outcome is None and comp.supervisor.phase == Phase.LANDING
+    assert comp.summary()["safety_events"]["false_contact"] == 1
+    sent = out.setpoints[-1][1]
+    assert np.all(np.isfinite(sent)) and comp.commanding  # guiding again
+    for _ in range(120):  # now down onto the pad for real, and the autopilot says landed
+        world.veh[1] = np.array([0.0, 0.0, 0.3 if world.veh[0][2] < 0 else 0.0])
+        world.veh[0] = np.minimum(world.veh[0] + world.veh[1] * 0.05, [np.inf, np.inf, 0.0])
+        if world.veh[0][2] >= 0:
+            world.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
+        world.step()
+        if comp.outcome:
+            break
+    s = comp.summary()
+    assert s["outcome"] == "landed" and s["safety_events"]["false_contact"] == 1
+
+
+def test_a_contact_the_autopilot_confirms_ends_the_landing_however_high_it_reads():
+    """On the deck by the autopilot's landed state, but 0.3 m over the pad by the beacon
+    (its fix off): the autopilot's word stands, the landing ends."""
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+    world.run(3.0)
+    world.veh[0] = np.array([0.0, 0.0, 0.01])
+    world.step()
+    world.veh[0] = np.array([0.0, 0.0, -0.3])
+    world.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
+    world.run(1.0)
+    s = comp.summary()
+    assert s["outcome"] in ("landed", "crashed") and s["safety_events"]["false_contact"] == 0
+
+
+def test_an_accepted_disarm_confirms_a_contact():
+    """The disarm sent at the contact is acknowledged as accepted (ArduPilot and PX4 refuse
+    it in flight): the landing ends, though the beacon's pad reads 0.3 m under the vehicle;
+    a refused one confirms nothing."""
+    for result, ends in ((mavlink.MAV_RESULT_ACCEPTED, True), (mavlink.MAV_RESULT_FAILED, False)):
+        comp, out = make(approach_height_m=1.0)
+        world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+        world.start()
+        world.run(3.0)
+        world.veh[0] = np.array([0.0, 0.0, 0.01])
+        while not any(c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM for c, _ in out.commands):
+            world.step()  # the contact, and the companion's disarm
+        world.feed(Msg("COMMAND_ACK", command=mavlink.MAV_CMD_COMPONENT_ARM_DISARM, result=result))
+        world.veh[0] = np.array([0.0, 0.0, -0.3])
+        world.run(0.6)
+        assert (comp.outcome in ("landed", "crashed")) is ends
+        assert comp.summary()["safety_events"]["false_contact"] == (0 if ends else 1)
+
+
+def test_an_unconfirmed_contact_that_stays_down_is_judged_after_a_second():
+    """No word from the autopilot (one whose land detector is slow) and the vehicle stays on
+    the pad: after CONFIRM_S the estimate's touchdown stands."""
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+    world.run(3.0)
+    world.veh[0], world.veh[1] = np.array([0.0, 0.0, 0.0]), np.zeros(3)
+    world.run(0.5)
+    assert comp.outcome is None and comp.supervisor.phase == Phase.TOUCHDOWN
+    world.run(1.0)
+    assert comp.outcome == "landed"
+
+
 def test_vehicle_clock_ignores_arrival_jitter_and_measures_the_rate():
     from companion.estimator import VehicleClock
 
