@@ -122,6 +122,7 @@ class Companion:
         self.armed = False
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
         self.disarm_accepted = False  # the autopilot accepted the disarm sent at a contact
+        self.contacts_not_held: list[dict[str, float]] = []  # contacts read, then flown clear of
         self.seen: dict[str, float] = {}  # message kind -> vehicle time last seen
         self.counts: dict[str, int] = {"foreign": 0, "rejected": 0, "setpoints": 0, "velocity_setpoints": 0}
         self.speedup_known = False
@@ -330,6 +331,9 @@ class Companion:
         time limit still counts from the landing's start)."""
         self.supervisor.events["false_contact"] += 1
         self._say(mavlink.MAV_SEVERITY_WARNING, f"Companion: no contact ({height_m:.2f} m up), landing on")
+        td = self.touchdown
+        if td is not None:  # kept for the summary: it may have been a contact the vehicle left again
+            self.contacts_not_held.append({"ttc": td.ttc, "v_rel_z": td.v_rel_z, "height_after_m": height_m})
         self.touchdown = None
         self.last_height_m = height_m
         self.supervisor.enter(Phase.LANDING, self.guidance_start_s if self.guidance_start_s is not None else now_s)
@@ -720,6 +724,9 @@ class Companion:
                 "impact_from": td.impact_from,
             }
         )
+        # touchdowns read from the estimates that the vehicle then flew clear of: none, or a
+        # contact it left again (the outcome above is the last contact's)
+        out["contacts_not_held"] = [dict(c) for c in self.contacts_not_held]
         out["guidance"] = self.cfg.guidance
         out["policy"] = policy
         out["safety_events"] = dict(self.supervisor.events)

@@ -372,7 +372,10 @@ def test_a_contact_that_does_not_hold_resumes_the_landing():
     world.veh[0] = np.array([0.0, 0.0, -0.4])
     world.run(0.6)
     assert comp.outcome is None and comp.supervisor.phase == Phase.LANDING
-    assert comp.summary()["safety_events"]["false_contact"] == 1
+    first = comp.summary()
+    assert first["safety_events"]["false_contact"] == 1
+    (kept,) = first["contacts_not_held"]  # the contact as read, for a user to weigh
+    assert kept["height_after_m"] == pytest.approx(0.4, abs=0.05) and kept["v_rel_z"] >= 0 and kept["ttc"] > 0
     sent = out.setpoints[-1][1]
     assert np.all(np.isfinite(sent)) and comp.commanding  # guiding again
     for _ in range(120):  # now down onto the pad for real, and the autopilot says landed
