@@ -3,6 +3,7 @@
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 
@@ -197,6 +198,10 @@ def test_signed_companion_lands_on_a_signed_sitl_and_ignores_an_unsigned_one(key
         stderr=subprocess.DEVNULL,
     )
     try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:  # the SITL is up and sending:
+            probe.bind(("127.0.0.1", port))  # only then does the 3 s gate timeout start
+            probe.settimeout(60)
+            probe.recv(512)
         done = _companion(port, tmp_path, "--signing-key", str(keyfile), "--config", str(cfg))
     finally:
         unsigned.terminate()
