@@ -21,7 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink import mavutil
 
-from companion.estimator import ClockOffset, RoundTrip, ShipEstimator, VehicleClock, VehicleEstimator
+from companion.estimator import ClockOffset, Kinematic, RoundTrip, ShipEstimator, VehicleClock, VehicleEstimator
 from companion.guidance import GuidanceLaw, HoverHold, Kinematics
 from companion.observation import ACCEL_LIMIT_NED_M_S2
 from companion.supervisor import Limits, Phase, Supervisor, Verdict
@@ -99,6 +99,20 @@ class Touchdown:
     impact_from: str = "relative state"  # or "velocity jump" (Companion._judge_impact)
 
 
+TRACE_FIELDS = (
+    "t_s",
+    *(f"{what}_{axis}" for what in ("pos", "vel", "acc", "pad_pos", "pad_vel", "pad_acc", "cmd") for axis in "ned"),
+)
+
+
+def guidance_row(now_s: float, k: Kinematics, accel: np.ndarray) -> dict[str, float]:
+    """One guidance step as the flight log's ``guidance.csv`` keeps it (``TRACE_FIELDS``):
+    the vehicle time, the state the law was given (NED: vehicle and pad position, velocity
+    and acceleration) and the acceleration sent."""
+    values = np.concatenate([np.ravel(x[0]) for x in (*k[:6], accel[None])])
+    return dict(zip(TRACE_FIELDS, (now_s, *values.tolist()), strict=True))
+
+
 def _rel_speed(sample: dict[str, float]) -> float:
     """A contact sample's vertical speed relative to the pad, as the beacon gives the pad's."""
     return abs(sample["vel_d"] - sample["pad_vel_d"])
@@ -107,11 +121,12 @@ def _rel_speed(sample: dict[str, float]) -> float:
 class Companion:
     """One landing, from the start-up gates to the summary."""
 
-    def __init__(self, cfg: CompanionConfig, law: GuidanceLaw, out: Outbox, log=None):
+    def __init__(self, cfg: CompanionConfig, law: GuidanceLaw, out: Outbox, log=None, trace=None):
         self.cfg = cfg
         self.law = law
         self.out = out
         self.log = log or (lambda text: None)
+        self.trace = trace or (lambda row: None)  # each guidance step: what the law saw and sent
         self.clock = VehicleClock()
         self.vehicle = VehicleEstimator()
         self.ship = ShipEstimator()
@@ -187,13 +202,13 @@ class Companion:
                 self.counts["rejected"] += 1
                 self._note_rejection("implausible LOCAL_POSITION_NED")
         elif mtype == "ATTITUDE":
-            if self.vehicle.on_attitude(msg.roll, msg.pitch, msg.yaw):
+            if self.vehicle.on_attitude(msg.roll, msg.pitch, msg.yaw, msg.time_boot_ms / 1000.0):
                 self.seen["ATTITUDE"] = now
             else:
                 self.counts["rejected"] += 1
                 self._note_rejection("implausible ATTITUDE")
         elif mtype == "HIGHRES_IMU":
-            if self.vehicle.on_specific_force(now, (msg.xacc, msg.yacc, msg.zacc)):
+            if self.vehicle.on_specific_force(now, (msg.xacc, msg.yacc, msg.zacc), msg.time_usec):
                 self.seen["HIGHRES_IMU"] = now
             else:
                 self.counts["rejected"] += 1
@@ -283,10 +298,10 @@ class Companion:
         After the contact the samples go on being kept for ``_judge_impact``."""
         if self.supervisor.phase not in (Phase.LANDING, Phase.TOUCHDOWN):
             return
-        pad = self.ship.state(now_s)
-        if pad is None:
+        seen = self._relative_to_pad(now_s)
+        if seen is None:
             return
-        rel = self.vehicle.pos - pad.pos_ned_m
+        rel, pad = seen
         height = -rel[2]
         sample = {
             "t": now_s,
@@ -320,11 +335,19 @@ class Companion:
         cm off at times, so a vehicle creeping down just over the deck could read as on it,
         and the zero target sent at the contact then left it hovering in reach of the deck.
         The margin is well above that error, so a vehicle carried by the deck stays down."""
+        seen = self._relative_to_pad(now_s)
+        if seen is None:
+            return None
+        height = -float(seen[0][2])
+        return height if height > self.FALSE_CONTACT_M else None
+
+    def _relative_to_pad(self, now_s: float) -> tuple[np.ndarray, Kinematic] | None:
+        """The vehicle's latest position minus the pad's at ``now_s``, and the pad (None
+        before a beacon fix)."""
         pad = self.ship.state(now_s)
         if pad is None:
             return None
-        height = float(pad.pos_ned_m[2] - self.vehicle.pos[2])
-        return height if height > self.FALSE_CONTACT_M else None
+        return self.vehicle.pos - pad.pos_ned_m, pad
 
     def _resume_landing(self, now_s: float, height_m: float) -> None:
         """Back to the landing after a contact that did not hold, on its first clock (the
@@ -456,7 +479,7 @@ class Companion:
             and self.touchdown is None
             and self.recent_samples
             and self.last_height_m < 0.5
-            and (not self.armed or self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND)
+            and self._contact_confirmed()
         ):
             # The autopilot saw the contact first (landed state, or a crash disarm): a touchdown,
             # not a mode loss. The latest sample may already be on the deck (moving with it),
@@ -498,10 +521,12 @@ class Companion:
             if self.touchdown is not None:
                 self._touchdown(now)
                 return
-            accel = self.law.accel(self.predicted(k, now), 1.0 / self.cfg.rate_hz)[0]
+            seen = self.predicted(k, now)
+            accel = self.law.accel(seen, 1.0 / self.cfg.rate_hz)[0]
             if not np.all(np.isfinite(accel)):
                 self._abort(now, "non-finite action")
                 return
+            self.trace(guidance_row(now, seen, accel))  # stamped before it leaves
             self._send(accel, now)
             self.trajectory.append(
                 (now - (self.guidance_start_s or now), float(-rel[2]), float(k.vehicle_vel_ned_m_s[0, 2]))

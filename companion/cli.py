@@ -15,6 +15,7 @@ atomically. Exit status 0 only for ``landed``.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import sys
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from companion.app import STREAMS_HZ, Companion, CompanionConfig
+from companion.app import STREAMS_HZ, TRACE_FIELDS, Companion, CompanionConfig
 from companion.guidance import make_guidance
 from companion.link import LinkError, MavlinkLink
 from companion.policy import SHIPPED_POLICY, PolicyFileError, load_policy
@@ -102,8 +103,18 @@ def run(
         if not quiet and not text.startswith("vehicle:"):
             print(f"\r{text:<78}", flush=True)
 
+    trace, tracef = None, None
+    if log_dir is not None:
+        tracef = open(log_dir / "guidance.csv", "a", buffering=1, newline="")  # noqa: SIM115
+        writer = csv.DictWriter(tracef, fieldnames=("wall_s", *TRACE_FIELDS))
+        if tracef.tell() == 0:
+            writer.writeheader()
+
+        def trace(row: dict[str, float]) -> None:
+            writer.writerow({"wall_s": f"{time.time():.4f}", **{k: f"{v:.6g}" for k, v in row.items()}})
+
     link = MavlinkLink(url, cfg.vehicle_sysid, key=key, tlog=str(log_dir / "flight.tlog") if log_dir else None)
-    comp = Companion(cfg, law, link, log)
+    comp = Companion(cfg, law, link, log, trace)
     start = time.monotonic()
     next_heartbeat_s = -math.inf  # vehicle time (wall time until the clock syncs)
     next_request_mono = start
@@ -154,8 +165,9 @@ def run(
         if log_dir is not None:
             write_json_atomic(log_dir / "summary.json", summary)
         link.close()
-        if logf is not None:
-            logf.close()
+        for f in (logf, tracef):
+            if f is not None:
+                f.close()
         if plot is not None and comp.trajectory:
             plot_landing(comp.trajectory, summary, plot)
     if not quiet:
@@ -180,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--takeoff", action="store_true", default=None, help="take off from the deck first")
     p.add_argument("--signing-key", type=Path)
-    p.add_argument("--log", type=Path, help="folder for the flight tlog, log and summary")
+    p.add_argument("--log", type=Path, help="folder for the flight tlog, log, summary, guidance.csv")
     p.add_argument("--summary-json", type=Path)
     p.add_argument("--plot", type=Path, help="write a height-over-time plot of the landing (needs matplotlib)")
     p.add_argument("--config", type=Path)

@@ -6,8 +6,8 @@ plus a ship landing beacon (sysid 17), on the same links:
     vsqp-sitl [--out udp:127.0.0.1:14550 ...] [--master udpin:0.0.0.0:14551 ...]
               [--ship paper|paper-train|spectral:HS,TP|seastate:N|csv:FILE] [--model 6|4]
               [--physics-hz 100] [--speedup K] [--start airborne|deck] [--wind A]
-              [--sensor-noise K] [--seed S] [--tlog FILE] [--signing-key FILE]
-              [--config sitl.yaml] [--duration S]
+              [--sensor-noise K] [--seed S] [--tlog FILE] [--truth-log FILE]
+              [--signing-key FILE] [--config sitl.yaml] [--duration S]
 
 ``--out`` sends to that address and takes replies from it (MAVProxy's and ArduPilot's
 ``--out``): ``udp:H:P`` is pymavlink's ``udpout``; ``tcp:H:P`` connects out. ``--master``
@@ -87,6 +87,15 @@ STREAMABLE = set(DEFAULT_RATES_HZ) | {"AUTOPILOT_VERSION"}
 MAX_RATE_HZ = 400.0
 
 
+TRUTH_FIELDS = (
+    "wall_s",
+    "t_s",
+    "mode",
+    "armed",
+    *(f"{what}_{axis}" for what in ("pos", "vel", "acc", "pad_pos", "pad_vel", "pad_acc", "cmd") for axis in "ned"),
+)
+
+
 class SitlConfigError(ValueError):
     """A bad SITL option or config file; the message names it."""
 
@@ -109,6 +118,7 @@ class SitlConfig:
     sensor_noise: float = 0.0
     seed: int = 0
     tlog: str | None = None
+    truth_log: str | None = None  # CSV of the ground truth at every physics step (TRUTH_FIELDS)
     signing_key: str | None = None
     report_json: str | None = None  # touchdowns and counters, rewritten atomically at each touchdown and at exit
     ship_rate_hz: float = 10.0
@@ -306,6 +316,9 @@ class Sitl:
             "commands": 0,
         }
         self.tlog = open(cfg.tlog, "ab") if cfg.tlog else None  # noqa: SIM115 (closed in close())
+        self.truth = open(cfg.truth_log, "w", buffering=1) if cfg.truth_log else None  # noqa: SIM115 (likewise)
+        if self.truth is not None:
+            self.truth.write(",".join(TRUTH_FIELDS) + "\n")
         key = read_key_file(cfg.signing_key) if cfg.signing_key else None  # KeyFileError: main reports it
         self.links: list[Link] = []
         try:
@@ -335,6 +348,17 @@ class Sitl:
             self.tlog.write(struct.pack(">Q", self.time_usec()) + bytes(buf))
             self.tlog.flush()
 
+    def log_truth(self) -> None:
+        """One row of the truth log (``TRUTH_FIELDS``): the wall time the state was made
+        and sent at, the simulated time, the mode, the vehicle's and the pad's position,
+        velocity and acceleration (NED) and the acceleration the autopilot flew."""
+        if self.truth is None:
+            return
+        ap = self.ap
+        values = (ap.pos_ned_m, ap.vel_ned_m_s, ap.accel_ned_m_s2, *(x[0] for x in ap.pad), ap.accel_des_ned_m_s2)
+        numbers = ",".join(f"{x:.6g}" for x in np.concatenate(values).tolist())
+        self.truth.write(f"{time.time():.4f},{ap.t_s:.4f},{ap.mode},{int(ap.armed)},{numbers}\n")
+
     def report(self) -> dict[str, Any]:
         """Ground truth of the run: every touchdown, the packet counters, signing refusals."""
         sign = [counters(link.conn.mav) for link in self.links if link.signed]
@@ -357,9 +381,10 @@ class Sitl:
         for link in self.links:
             link.close()
         self.links = []
-        if self.tlog is not None:
-            self.tlog.close()
-            self.tlog = None
+        for f in (self.tlog, self.truth):
+            if f is not None:
+                f.close()
+        self.tlog = self.truth = None
 
     # --- the loop -------------------------------------------------------------------
 
@@ -424,6 +449,7 @@ class Sitl:
         self.receive()
         contacts = len(self.ap.touchdowns)
         self.ap.step(self.physics_dt_s)
+        self.log_truth()
         if len(self.ap.touchdowns) != contacts:
             self.write_report()
         self.send_events()
@@ -689,8 +715,9 @@ class Sitl:
             f = ap.specific_force_body() + self.noise(0.05)
             _, _, alt = self.geodetic(ap.pos_ned_m)
             pressure_hpa = 1013.25 * (1 - 2.25577e-5 * alt) ** 5.25588
+            boot_us = int(self.ap.t_s * 1e6)  # stamped since boot, as ArduPilot and PX4 do
             return m.MAVLink_highres_imu_message(
-                self.time_usec(), *f.tolist(), 0.0, 0.0, 0.0, 0.2, 0.0, 0.4, pressure_hpa, 0.0, alt, 20.0, 0x1FFF, 0
+                boot_us, *f.tolist(), 0.0, 0.0, 0.0, 0.2, 0.0, 0.4, pressure_hpa, 0.0, alt, 20.0, 0x1FFF, 0
             )
         if name == "EXTENDED_SYS_STATE":
             return m.MAVLink_extended_sys_state_message(m.MAV_VTOL_STATE_MC, ap.landed_state)
@@ -779,6 +806,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sensor-noise", type=float)
     p.add_argument("--seed", type=int)
     p.add_argument("--tlog", help="telemetry log (tlog) of every packet sent")
+    p.add_argument("--truth-log", help="CSV of the ground truth at every physics step (for tools.loop_check)")
     p.add_argument("--signing-key", help="file whose first line is the signing passphrase")
     p.add_argument("--ship-rate", type=float, dest="ship_rate_hz")
     p.add_argument("--duration", type=float, dest="duration_s", help="stop after this simulated time")
@@ -804,7 +832,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = config_from_args(args)
         sim = Sitl(cfg)
-    except (SitlConfigError, ValueError) as exc:
+    except (SitlConfigError, ValueError, OSError) as exc:
         print(f"vsqp-sitl: {exc}", file=sys.stderr)
         return 2
 

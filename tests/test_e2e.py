@@ -8,6 +8,7 @@ import pytest
 
 from tests.conftest import REPO
 from tests.sitl_harness import free_udp_port, mavlink, mavutil, set_mode, wait_for
+from tools.loop_check import check
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 
@@ -112,9 +113,20 @@ def impact_from_sitl(f):
 
 
 @pytest.mark.parametrize("guidance", ["ppo", "pid-rel", "pid-abs"])
-def test_landing_on_the_paper_ship(flight, guidance):
-    f = flight(("--speedup", "10", "--ship", "paper", "--seed", "3"), ("--guidance", guidance))
+def test_landing_on_the_paper_ship(flight, guidance, tmp_path):
+    truth = tmp_path / "truth.csv"
+    sitl = ("--speedup", "10", "--ship", "paper", "--seed", "3", "--truth-log", str(truth))
+    f = flight(sitl, ("--guidance", guidance))
     rc, s, out = f.finish()
+    # What the law was given matches the SITL's truth and the commands reached the autopilot
+    # (guidance.csv against the truth log). At 10x on a busy machine every wall millisecond of
+    # the three processes is 10 ms of vehicle time, so the bounds catch a wrong frame, axis or
+    # unit (metres off), not the loop's milliseconds: docs/reliability.md measures those.
+    loop = check(tmp_path / "log" / "guidance.csv", truth)
+    assert loop["steps"] > 20
+    for name in ("rel_pos_n", "rel_pos_d", "rel_vel_d"):
+        assert loop["fields"][name]["age_s"] < 0.5 and loop["fields"][name]["rms_at_age"] < 0.3, (name, loop)
+    assert loop["command_latency_s"]["found"] >= 0.8 * loop["steps"] and loop["command_latency_s"]["median"] < 0.3
     assert s["outcome"] in ("landed", "crashed"), (s, out)
     assert rc == (0 if s["outcome"] == "landed" else 1)
     sitl_impact = impact_from_sitl(f)  # the autopilot's own contact report agrees with the companion's

@@ -1,5 +1,6 @@
 """Fault injection, fuzzing and crash-safe outputs (reduced sizes of the tools' full runs)."""
 
+import csv
 import json
 import os
 import random
@@ -113,6 +114,9 @@ def test_reduced_fault_matrix(tmp_path):
             assert 0.05 < r["relay"]["down_vehicle"]["dropped_loss"] / r["relay"]["down_vehicle"]["packets"] < 0.15
         if r["cell"] == "beacon dropout 3 s":
             assert r["relay"]["down_ship"]["dropped_silent"] > 0 and r["holds"] > 0  # it held while blind
+    # against the SITL's truth the state guidance flew on, and its commands, came 50 ms late at least
+    late = [r for r in rows if r["cell"] == "loss 10% latency 50 ms" and r["state_age_s"] is not None]
+    assert late and all(0.04 <= r["state_age_s"] < 0.5 and 0.04 <= r["command_latency_s"] < 0.5 for r in late), late
     text = doc.read_text()
     assert "before" in text and "after" in text and "STALE-TABLE" not in text and "| beacon dropout 3 s | ppo |" in text
     assert all(r["round_trip_s"] > 0 for r in rows) and text.count(" ms |") >= 3  # the loop's own delay, per cell
@@ -153,7 +157,8 @@ def test_sigkill_mid_flight_leaves_the_logs_readable(tmp_path):
     sitl_log = tmp_path / "sitl.tlog"
     sitl = subprocess.Popen(
         [sys.executable, "sitl/vsqp_sitl.py", "--out", f"udp:127.0.0.1:{port}", "--speedup", "2"]
-        + ["--tlog", str(sitl_log), "--report-json", str(tmp_path / "sitl.json")],
+        + ["--tlog", str(sitl_log), "--report-json", str(tmp_path / "sitl.json")]
+        + ["--truth-log", str(tmp_path / "t.csv")],
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -167,10 +172,12 @@ def test_sigkill_mid_flight_leaves_the_logs_readable(tmp_path):
     )
     flight = tmp_path / "log" / "flight.tlog"
     text_log = tmp_path / "log" / "companion.log"
+    steps = tmp_path / "log" / "guidance.csv"
 
     def mid_flight() -> bool:
         landing = text_log.exists() and "landing with" in text_log.read_text()
-        return landing and flight.exists() and flight.stat().st_size > 20000
+        guided = steps.exists() and steps.read_text().count("\n") > 3
+        return landing and guided and flight.exists() and flight.stat().st_size > 20000
 
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not mid_flight():
@@ -186,6 +193,9 @@ def test_sigkill_mid_flight_leaves_the_logs_readable(tmp_path):
             types.add(m.get_type())
         assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED" if log == flight else "LOCAL_POSITION_NED"} <= types
     assert "landing with" in text_log.read_text()  # line-buffered, nothing lost
+    for table in (steps, tmp_path / "t.csv"):  # the CSVs too: whole rows only, a header first
+        rows = list(csv.reader(table.read_text().splitlines()))
+        assert len(rows) > 3 and all(len(r) == len(rows[0]) for r in rows), table
 
 
 def _cli(*args):

@@ -18,6 +18,9 @@ of those in GUIDED the blind descents (the companion's last command was guidance
 on data older than the stale limits, or it never saw the contact coming) and those in a
 hold (it knew its data were stale and held, and the deck still rose into the vehicle),
 and non-finite setpoints the SITL received, and the loop's median TIMESYNC round trip.
+The last column is ``tools.loop_check`` on each landing (the SITL's ``--truth-log`` against
+the companion's ``guidance.csv``), medians over the cell: how old the state guidance was
+given was (its height over the pad), and how long its commands took to be flown.
 
 Real time (``--speedup 1``) is the default: a speed-up stretches every wall-clock delay
 of the three processes by its factor (at 10 the loop's round trip was 16-21 ms of vehicle
@@ -41,6 +44,7 @@ from statistics import mean, median
 
 from companion.supervisor import Limits
 from tools.demo import REPO, free_port
+from tools.loop_check import LoopCheckError, check
 from vsqp_common.files import write_between, write_text_atomic
 
 UNSAFE_M_S = 0.5
@@ -114,6 +118,7 @@ def run_landing(
         sitl = subprocess.Popen(
             [py, "sitl/vsqp_sitl.py", "--out", f"udp:127.0.0.1:{relay_port}", "--speedup", str(speedup)]
             + ["--seed", str(seed), "--ship", ship, "--report-json", str(tmp / "sitl.json"), "--wait-for-client"]
+            + ["--truth-log", str(tmp / "truth.csv")]
             + list(cell.sitl),
             **quiet,
         )
@@ -126,7 +131,7 @@ def run_landing(
                 [py, "-m", "companion.cli", "--connect", f"udp:127.0.0.1:{comp_port}", *law]
                 + ["--quiet", "--summary-json", str(tmp / "summary.json"), "--timeout", str(timeout_s)]
                 + list(cell.companion)
-                + (["--log", str(tmp / "log")] if keep is not None else []),
+                + ["--log", str(tmp / "log")],
                 timeout=timeout_s + 30,
                 **quiet,
             )
@@ -149,6 +154,7 @@ def run_landing(
                 return {}
 
         summary, truth, relay_stats = read("summary.json"), read("sitl.json"), read("relay.json")
+        loop = _loop(tmp)
     touchdowns = truth.get("touchdowns", [])
     first = touchdowns[0] if touchdowns else None
     impact = abs(first["impact_m_s"]) if first else None
@@ -172,9 +178,21 @@ def run_landing(
         "holds": summary.get("safety_events", {}).get("hold", 0),
         "nonfinite_setpoints": truth.get("counters", {}).get("nonfinite_setpoints", 0),
         "round_trip_s": summary.get("round_trip_s"),  # TIMESYNC, vehicle seconds: the loop's own delay
+        **loop,
         "relay": relay_stats,
         "wall_s": wall,
     }
+
+
+def _loop(folder: Path) -> dict:
+    """The landing's loop as ``tools.loop_check`` measures it against the SITL's truth: the
+    age of the state guidance was given (its height over the pad) and the median latency
+    of its commands (None without guidance steps)."""
+    try:
+        r = check(folder / "log" / "guidance.csv", folder / "truth.csv")
+    except LoopCheckError:
+        return {"state_age_s": None, "command_latency_s": None}
+    return {"state_age_s": r["fields"]["rel_pos_d"]["age_s"], "command_latency_s": r["command_latency_s"]["median"]}
 
 
 def _blind(summary: dict) -> bool:
@@ -201,8 +219,8 @@ def _in_hold(summary: dict) -> bool:
 def table(rows: list[dict], cells: list[Cell], laws: list[str]) -> list[str]:
     lines = [
         "| cell | guidance | n | success | mean v_rel_z | max v_rel_z | aborts | unsafe | unsafe, blind descent "
-        "| unsafe, in a hold | non-finite sent | loop round trip |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| unsafe, in a hold | non-finite sent | loop round trip | state age, command latency |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for cell in cells:
         for law in laws:
@@ -211,13 +229,16 @@ def table(rows: list[dict], cells: list[Cell], laws: list[str]) -> list[str]:
                 continue
             v = [r["v_rel_z"] for r in rs if r["v_rel_z"] is not None]
             rtt = [r["round_trip_s"] for r in rs if r.get("round_trip_s") is not None]
+            age = [r["state_age_s"] for r in rs if r.get("state_age_s") is not None]
+            lat = [r["command_latency_s"] for r in rs if r.get("command_latency_s") is not None]
             lines.append(
                 f"| {cell.name} | {law} | {len(rs)} | {sum(r['success'] for r in rs) / len(rs):.0%} | "
                 + (f"{mean(v):.2f} | {max(v):.2f}" if v else "- | -")
                 + f" | {sum(r['aborted'] for r in rs)} | {sum(r['unsafe'] for r in rs)} "
                 f"| {sum(r['blind'] for r in rs)} | {sum(r.get('unsafe_in_hold', 0) for r in rs)} "
                 f"| {sum(r['nonfinite_setpoints'] for r in rs)} "
-                + (f"| {1000 * median(rtt):.0f} ms |" if rtt else "| - |")
+                + (f"| {1000 * median(rtt):.0f} ms " if rtt else "| - ")
+                + (f"| {1000 * median(age):.0f} / {1000 * median(lat):.0f} ms |" if age and lat else "| - |")
             )
     return lines
 
