@@ -202,13 +202,13 @@ class Companion:
                 self.counts["rejected"] += 1
                 self._note_rejection("implausible LOCAL_POSITION_NED")
         elif mtype == "ATTITUDE":
-            if self.vehicle.on_attitude(msg.roll, msg.pitch, msg.yaw, msg.time_boot_ms / 1000.0):
+            if self.vehicle.on_attitude(msg.roll, msg.pitch, msg.yaw):
                 self.seen["ATTITUDE"] = now
             else:
                 self.counts["rejected"] += 1
                 self._note_rejection("implausible ATTITUDE")
         elif mtype == "HIGHRES_IMU":
-            if self.vehicle.on_specific_force(now, (msg.xacc, msg.yacc, msg.zacc), msg.time_usec):
+            if self.vehicle.on_specific_force(now, (msg.xacc, msg.yacc, msg.zacc)):
                 self.seen["HIGHRES_IMU"] = now
             else:
                 self.counts["rejected"] += 1

@@ -264,8 +264,6 @@ class VehicleEstimator:
         self.acc = np.zeros(3)
         self.acc_t_s = -math.inf
         self.attitude: tuple[float, float, float] | None = None
-        self._sample: tuple[np.ndarray, float | None] | None = None  # the last specific force (FRD) and its stamp
-        self._attitudes: deque[tuple[float | None, tuple[float, float, float]]] = deque(maxlen=self.ATTITUDES_KEPT)
         self.rejected = 0
 
     def on_local_position(self, t_s: float, pos: tuple[float, float, float], vel: tuple[float, float, float]) -> bool:
@@ -279,64 +277,24 @@ class VehicleEstimator:
         self.pos_t_s, self.pos, self.vel = t_s, np.array(pos, float), np.array(vel, float)
         return True
 
-    ATTITUDES_KEPT = 8  # recent stamped attitudes an IMU sample's attitude is interpolated from
-    ATTITUDE_SPAN_S = 0.15  # attitudes farther than this from the sample are not interpolated over
-    BOOT_STAMP_MAX_US = 1e15  # HIGHRES_IMU time_usec below this is time since boot, above it UNIX time
-
-    def on_attitude(self, roll: float, pitch: float, yaw: float, boot_s: float | None = None) -> bool:
-        """ATTITUDE (rad; ``boot_s`` its ``time_boot_ms`` in seconds).
-
-        The specific force is rotated with the attitude of its own instant, interpolated
-        between the stamped attitudes around it (the nearest if it lies beyond them), and
-        rotated again as attitudes arrive that bracket it better. An autopilot schedules
-        the two streams apart (the SITL each from its own SET_MESSAGE_INTERVAL) and a link
-        with jitter delivers them in either order. Rotated with whatever attitude had come
-        before, a sample read a tilt up to a stream period off (docs/reliability.md, "What
-        the companion sees")."""
+    def on_attitude(self, roll: float, pitch: float, yaw: float) -> bool:
         if not finite(roll, pitch, yaw) or max(abs(roll), abs(pitch), abs(yaw)) > 2 * math.pi:
             self.rejected += 1
             return False
         self.attitude = (roll, pitch, yaw)
-        if boot_s is not None and finite(boot_s):
-            self._attitudes.append((boot_s, self.attitude))
-            if self._sample is not None and self._sample[1] is not None:
-                acc = self._rotated(*self._sample)
-                if acc is not None:
-                    self.acc = acc  # the sample's own arrival stays its age
         return True
 
-    def on_specific_force(self, t_s: float, f_body: tuple[float, float, float], time_usec: float | None = None) -> bool:
-        """HIGHRES_IMU xacc, yacc, zacc (m/s^2, FRD): a_ned = R f + g, R the attitude at the
-        sample's ``time_usec`` when that is time since boot (the latest attitude when it is
-        UNIX time). ``t_s`` (the arrival, in vehicle time) is its age."""
+    def on_specific_force(self, t_s: float, f_body: tuple[float, float, float]) -> bool:
+        """HIGHRES_IMU xacc, yacc, zacc (m/s^2, FRD): a_ned = R f + g."""
         if self.attitude is None or not finite(t_s, *f_body):
             self.rejected += 1
             return False
-        f = np.array(f_body, float)
-        boot = time_usec / 1e6 if time_usec is not None and 0 < time_usec < self.BOOT_STAMP_MAX_US else None
-        acc = self._rotated(f, boot)
-        if acc is None:
+        acc = ned_from_body(*self.attitude) @ np.array(f_body, float) + np.array([0.0, 0.0, GRAVITY_M_S2])
+        if np.max(np.abs(acc)) > self.MAX_ACCEL_M_S2:
             self.rejected += 1
             return False
-        self.acc, self.acc_t_s, self._sample = acc, t_s, (f, boot)
+        self.acc_t_s, self.acc = t_s, acc
         return True
-
-    def _rotated(self, f_body: np.ndarray, boot_s: float | None) -> np.ndarray | None:
-        """The specific force in NED plus gravity, with the attitude at ``boot_s``; None if implausible."""
-        acc = ned_from_body(*self.attitude_at(boot_s)) @ f_body + np.array([0.0, 0.0, GRAVITY_M_S2])
-        return acc if np.max(np.abs(acc)) <= self.MAX_ACCEL_M_S2 else None
-
-    def attitude_at(self, boot_s: float | None) -> tuple[float, float, float]:
-        """The attitude at ``boot_s``: interpolated between the stamped attitudes on either
-        side of it (yaw unwrapped), the nearest one if it lies beyond them, the latest if
-        there is no stamp or none within ATTITUDE_SPAN_S."""
-        near = sorted(x for x in self._attitudes if boot_s is not None and abs(x[0] - boot_s) <= self.ATTITUDE_SPAN_S)
-        if not near:
-            return self.attitude
-        t = np.array([x[0] for x in near])
-        angles = np.array([x[1] for x in near])
-        angles[:, 2] = np.unwrap(angles[:, 2])
-        return tuple(float(np.interp(boot_s, t, angles[:, i])) for i in range(3))
 
     def age_s(self, now_s: float) -> float:
         return now_s - min(self.pos_t_s, self.acc_t_s)

@@ -9,7 +9,7 @@ import pytest
 from pymavlink import mavutil
 
 from companion.app import GUIDED, Companion, CompanionConfig
-from companion.estimator import GRAVITY_M_S2, VehicleEstimator
+from companion.estimator import GRAVITY_M_S2
 from companion.guidance import PidRel, PpoGuidance
 from companion.policy import Policy
 from companion.supervisor import Phase, Verdict
@@ -803,35 +803,3 @@ def test_crash_disarm_after_the_vehicle_settled_on_the_deck_keeps_the_impact():
             break
     s = comp.summary()
     assert s["outcome"] == "crashed" and s["v_rel_z"] == pytest.approx(1.2, abs=0.05)
-
-
-def test_an_imu_sample_is_rotated_with_the_attitude_of_its_instant():
-    """A link with jitter delivers an instant's HIGHRES_IMU and ATTITUDE in either order,
-    and an autopilot schedules the two streams apart. Rotated with whatever attitude came
-    before, a sample that overtook its own kept the previous tilt until the next sample
-    (docs/reliability.md, "What the companion sees"). Stamped since boot, a sample is
-    rotated again with the attitude of its instant as that arrives."""
-    true_acc = np.array([1.5, -0.8, -0.6])  # NED, m/s^2
-    tilt_before, tilt_now, tilt_next = (0.0, 0.0, 0.3), (0.15, -0.12, 0.3), (-0.1, 0.2, 0.3)
-    f_body = tuple(body_from_ned(*tilt_now) @ (true_acc - [0, 0, GRAVITY_M_S2]))
-    est = VehicleEstimator()
-    assert est.on_attitude(*tilt_before, boot_s=0.95)
-    assert est.on_specific_force(7.0, f_body, time_usec=1_000_000)  # it overtook its attitude
-    assert np.linalg.norm(est.acc - true_acc) > 1.0 and est.acc_t_s == 7.0  # the old tilt, for now
-    assert est.on_attitude(*tilt_now, boot_s=1.00)
-    np.testing.assert_allclose(est.acc, true_acc, atol=1e-9)
-    assert est.acc_t_s == 7.0  # its own arrival: the attitude does not make it fresher
-    assert est.on_attitude(*tilt_next, boot_s=1.05)  # the next instant's attitude, before its sample
-    np.testing.assert_allclose(est.acc, true_acc, atol=1e-9)
-    assert not est.on_specific_force(7.1, (float("nan"), 0.0, 0.0), time_usec=1_050_000)  # a bad one: no change
-    np.testing.assert_allclose(est.acc, true_acc, atol=1e-9)
-    # a stream scheduled apart from the attitude's: the attitude between its neighbours
-    np.testing.assert_allclose(est.attitude_at(1.025), np.add(tilt_now, tilt_next) / 2, atol=1e-12)
-    assert est.attitude_at(None) == tilt_next and est.attitude_at(9.0) == tilt_next  # no stamp, none near: the latest
-    # stamped in UNIX time, a sample cannot be paired: the latest attitude, and no other after
-    unix = VehicleEstimator()
-    assert unix.on_attitude(*tilt_now, boot_s=1.00)
-    assert unix.on_specific_force(7.0, f_body, time_usec=1.7e15) and unix.acc_t_s == 7.0
-    np.testing.assert_allclose(unix.acc, true_acc, atol=1e-9)
-    assert unix.on_attitude(*tilt_next, boot_s=1.05)
-    np.testing.assert_allclose(unix.acc, true_acc, atol=1e-9)

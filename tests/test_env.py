@@ -353,6 +353,22 @@ def test_observation_delay_of_one_step_shows_the_previous_step():
     np.testing.assert_allclose(half_obs[1:], (clean_obs[1:] + clean_obs[:-1]) / 2, rtol=1e-5, atol=1e-5)
 
 
+def test_an_older_acceleration_shows_the_previous_step_in_its_fields_only():
+    """accel_age_s ages the vehicle's measured acceleration (deck12-v1 indices 6-8) beyond
+    the rest of the observation, as the companion's 20 Hz IMU samples are on a link."""
+    clean_obs, clean_pos = _flown(EnvConfig(ship="paper", observation="deck12-v1"), LINK_ACTIONS)
+    aged = EnvConfig(ship="paper", observation="deck12-v1", accel_age_s=(0.1, 0.1))
+    aged_obs, aged_pos = _flown(aged, LINK_ACTIONS)
+    np.testing.assert_allclose(aged_pos, clean_pos)  # the same episode, flown the same
+    acc = slice(6, 9)
+    np.testing.assert_allclose(aged_obs[1:, acc], clean_obs[:-1, acc], rtol=1e-6, atol=1e-6)
+    assert np.abs(aged_obs[1:, acc] - clean_obs[1:, acc]).max() > 0.1  # it is not the current one
+    rest = np.r_[0:6, 9:12]
+    np.testing.assert_allclose(aged_obs[:, rest], clean_obs[:, rest], rtol=1e-6, atol=1e-6)
+    with pytest.raises(ValueError, match="accel_age_s"):
+        EnvConfig(accel_age_s=(0.0, 0.5))
+
+
 def test_action_delay_of_one_step_flies_the_previous_command():
     shifted = np.vstack([np.zeros((1, 3)), LINK_ACTIONS[:-1]])
     _, clean_pos = _flown(EnvConfig(ship="paper"), shifted)

@@ -54,6 +54,7 @@ setting              what it draws
 model_gain_spread    vehicle response gain U(1 - s, 1 + s)
 model_lag_max_s      extra first-order lag on the command, U(0, max) s
 obs_delay_s          age of the observation, U(lo, hi) s (interpolated between steps)
+accel_age_s          extra age of the vehicle's acceleration in it, U(lo, hi) s (a 5th uniform)
 action_delay_s       transport delay of the command, U(lo, hi) s
 action_loss          probability that a step's command is lost (the last one stays)
 gust_m_s2            gust strength (Gauss-Markov, 2 s; the SITL's ``--wind``)
@@ -181,6 +182,12 @@ class EnvConfig:
     """Domain randomisation: per-episode age of everything the policy sees (link latency
     and stream phase), U(lo, hi) s, at most ``MAX_DELAY_STEPS`` steps; the vehicle and pad
     states are interpolated between the last guidance steps."""
+    accel_age_s: tuple[float, float] = (0.0, 0.0)
+    """Domain randomisation: per-episode extra age of the vehicle's measured acceleration
+    beyond ``obs_delay_s``, U(lo, hi) s (the sum at most ``MAX_DELAY_STEPS`` steps). The
+    companion reads it from 20 Hz IMU samples that it does not extrapolate: against the
+    SITL's truth it is 15-20 ms older than the position on a clean link and 45-75 ms older
+    on a 50 ms link with jitter (docs/reliability.md, "What the companion sees")."""
     action_delay_s: tuple[float, float] = (0.0, 0.0)
     """Domain randomisation: per-episode transport delay of the command, U(lo, hi) s, at
     most ``MAX_DELAY_STEPS`` steps; over each step the vehicle flies the average of the
@@ -203,7 +210,13 @@ class EnvConfig:
         if self.physics_substeps < 1:
             raise ValueError(f"physics_substeps must be >= 1, got {self.physics_substeps}")
         top = MAX_DELAY_STEPS * self.dt_s
-        limits = (("obs_delay_s", top), ("action_delay_s", top), ("action_loss", 1.0), ("gust_m_s2", 5.0))
+        limits = (
+            ("obs_delay_s", top),
+            ("accel_age_s", top),
+            ("action_delay_s", top),
+            ("action_loss", 1.0),
+            ("gust_m_s2", 5.0),
+        )
         for name, top_value in limits:
             lo, hi = getattr(self, name)
             if not (0.0 <= lo <= hi <= top_value):
@@ -212,13 +225,18 @@ class EnvConfig:
     @property
     def link_randomised(self) -> bool:
         """Whether any link fault (delay, loss) is configured."""
-        return any(hi > 0 for _, hi in (self.obs_delay_s, self.action_delay_s, self.action_loss))
+        return any(hi > 0 for _, hi in (self.obs_delay_s, self.accel_age_s, self.action_delay_s, self.action_loss))
 
     def without_faults(self) -> EnvConfig:
         """The same episodes with no link faults and no gusts (how a policy trained with
         them is evaluated: vsqp-eval's scenarios are clean)."""
         return replace(
-            self, obs_delay_s=(0.0, 0.0), action_delay_s=(0.0, 0.0), action_loss=(0.0, 0.0), gust_m_s2=(0.0, 0.0)
+            self,
+            obs_delay_s=(0.0, 0.0),
+            accel_age_s=(0.0, 0.0),
+            action_delay_s=(0.0, 0.0),
+            action_loss=(0.0, 0.0),
+            gust_m_s2=(0.0, 0.0),
         )
 
     @property
@@ -266,9 +284,10 @@ class LandingCore:
         self.seen_hist = np.zeros((hist, 6, self.n, 3))  # vehicle pos, vel, acc; pad seen pos, vel, acc
         self.cmd_hist = np.zeros((hist, self.n, 3))  # commands as sent
         self.obs_weights = np.zeros((hist, self.n))
+        self.acc_weights = np.zeros((hist, self.n))  # the vehicle acceleration's (accel_age_s)
         self.cmd_weights = np.zeros((hist, self.n))
         self.cmd_delay_steps = np.zeros(self.n)  # the command's transport delay, in guidance steps
-        self.obs_weights[0] = self.cmd_weights[0] = 1.0
+        self.obs_weights[0] = self.acc_weights[0] = self.cmd_weights[0] = 1.0
         self.loss_p = np.zeros(self.n)
         self.gust_std = np.zeros(self.n)
         self.gust = np.zeros((self.n, 3))
@@ -310,8 +329,9 @@ class LandingCore:
         # One draw per episode: the ship's uniforms, 9 for the vehicle's start, 2 for the
         # model perturbations (drawn whether used or not, so seeds mean the same motion).
         n_ship = self.ship.n_uniforms
-        # 4 more for link faults and gusts, drawn only when configured (older configs keep their episodes)
-        n_link = 4 if cfg.disturbed else 0
+        # 4 more for link faults and gusts, drawn only when configured (older configs keep their
+        # episodes), and a 5th for the acceleration's extra age, only when that is
+        n_link = (5 if cfg.accel_age_s[1] > 0 else 4) if cfg.disturbed else 0
         draws = np.array([self.rngs[i].random(n_ship + 11 + n_link) for i in index])
         pad = self.ship.reset(index, draws[:, :n_ship] if ship_uniforms is None else ship_uniforms)
         for mine, new in zip(self.pad, pad, strict=True):
@@ -326,7 +346,10 @@ class LandingCore:
             self.sent[index] = 0.0
         if n_link:
             link = draws[:, n_ship + 11 :]
-            self.obs_weights[:, index] = _delay_weights(_uniform(cfg.obs_delay_s, link[:, 0]) / cfg.dt_s)
+            obs_delay = _uniform(cfg.obs_delay_s, link[:, 0])
+            self.obs_weights[:, index] = _delay_weights(obs_delay / cfg.dt_s)
+            extra = _uniform(cfg.accel_age_s, link[:, 4]) if link.shape[1] > 4 else 0.0
+            self.acc_weights[:, index] = _delay_weights((obs_delay + extra) / cfg.dt_s)
             self.cmd_delay_steps[index] = _uniform(cfg.action_delay_s, link[:, 1]) / cfg.dt_s
             self.cmd_weights[:, index] = _delay_weights(self.cmd_delay_steps[index])
             self.loss_p[index] = _uniform(cfg.action_loss, link[:, 2])
@@ -362,7 +385,9 @@ class LandingCore:
         if not self.cfg.link_randomised:
             v = self.vehicle
             return Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen(), self._heave_hist())
-        return Kinematics(*np.einsum("hn,hknc->knc", self.obs_weights, self.seen_hist), self._heave_hist())
+        seen = np.einsum("hn,hknc->knc", self.obs_weights, self.seen_hist)
+        seen[2] = np.einsum("hn,hnc->nc", self.acc_weights, self.seen_hist[:, 2])
+        return Kinematics(*seen, self._heave_hist())
 
     def _heave_hist(self) -> np.ndarray | None:
         """The pad's down position at each heave lag minus now ``(n, lags)``, as old as the observation."""
