@@ -29,6 +29,7 @@ provide is refused with a :class:`PolicyFileError` naming the file and the probl
 
 from __future__ import annotations
 
+import tokenize
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -146,6 +147,8 @@ def load_policy(path: str | Path = SHIPPED_POLICY) -> Policy:
             data = {k: z[k] for k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile, zlib.error, EOFError, KeyError) as exc:
         raise PolicyFileError(f"{path}: not a readable policy file ({exc})") from None
+    except (SyntaxError, tokenize.TokenError) as exc:  # numpy parses an array's header as a Python literal
+        raise PolicyFileError(f"{path}: not a readable policy file (a broken array header: {exc})") from None
     try:
         fmt = str(data["format"])
         if fmt != FORMAT:

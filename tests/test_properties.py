@@ -108,6 +108,17 @@ def test_corrupt_policy_files_raise_policy_file_error(tmp_path, data):
     assert out.shape == (1, 3)
 
 
+def test_a_policy_file_with_a_broken_array_header_is_a_policy_file_error(tmp_path):
+    """Found by the test above: a flipped byte in an array's header, which numpy parses as
+    a Python literal, raised SyntaxError / tokenize.TokenError out of load_policy."""
+    buf = bytearray(POLICY_BYTES)
+    buf[3399] ^= 0xFF
+    path = tmp_path / "p.npz"
+    path.write_bytes(bytes(buf))
+    with pytest.raises(PolicyFileError, match="p.npz"):
+        load_policy(path)
+
+
 def _bad_float():
     return st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([math.nan, math.inf, 1e38]))
 
