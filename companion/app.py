@@ -25,6 +25,7 @@ from companion.estimator import ClockOffset, Kinematic, RoundTrip, ShipEstimator
 from companion.guidance import GuidanceLaw, HoverHold, Kinematics
 from companion.observation import ACCEL_LIMIT_NED_M_S2
 from companion.supervisor import Limits, Phase, Supervisor, Verdict
+from vsqp_common.trace import STATE_FIELDS
 
 mavlink = mavutil.mavlink
 COPTER_MODES = {name: number for number, name in mavutil.mode_mapping_acm.items()}
@@ -99,10 +100,7 @@ class Touchdown:
     impact_from: str = "relative state"  # or "velocity jump" (Companion._judge_impact)
 
 
-TRACE_FIELDS = (
-    "t_s",
-    *(f"{what}_{axis}" for what in ("pos", "vel", "acc", "pad_pos", "pad_vel", "pad_acc", "cmd") for axis in "ned"),
-)
+TRACE_FIELDS = ("t_s", *STATE_FIELDS)
 
 
 def guidance_row(now_s: float, k: Kinematics, accel: np.ndarray) -> dict[str, float]:

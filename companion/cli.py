@@ -2,7 +2,7 @@
 
     vsqp-companion --connect udp:127.0.0.1:14550 [--guidance ppo|pid-rel|pid-abs] [--policy PATH]
                    [--vehicle-sysid 1] [--ship-sysid 17] [--rate 10] [--takeoff]
-                   [--signing-key FILE] [--log DIR] [--summary-json FILE] [--config YAML]
+                   [--signing-key FILE] [--log DIR] [--trace CSV] [--summary-json FILE] [--config YAML]
 
 It identifies itself (compid 191, MAV_TYPE_ONBOARD_CONTROLLER heartbeat at 1 Hz, sent
 before anything is awaited, so an autopilot forwards the beacon to it), requests its
@@ -87,6 +87,7 @@ def run(
     wall_timeout_s: float = 600.0,
     quiet: bool = False,
     plot: Path | None = None,
+    trace_csv: Path | None = None,
 ) -> dict:
     policy = None
     if cfg.guidance == "ppo":
@@ -104,8 +105,10 @@ def run(
             print(f"\r{text:<78}", flush=True)
 
     trace, tracef = None, None
-    if log_dir is not None:
-        tracef = open(log_dir / "guidance.csv", "a", buffering=1, newline="")  # noqa: SIM115
+    if trace_csv is None and log_dir is not None:
+        trace_csv = log_dir / "guidance.csv"
+    if trace_csv is not None:
+        tracef = open(trace_csv, "a", buffering=1, newline="")  # noqa: SIM115
         writer = csv.DictWriter(tracef, fieldnames=("wall_s", *TRACE_FIELDS))
         if tracef.tell() == 0:
             writer.writeheader()
@@ -194,6 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", type=Path)
     p.add_argument("--log", type=Path, help="folder for the flight tlog, log, summary, guidance.csv")
     p.add_argument("--summary-json", type=Path)
+    p.add_argument("--trace", type=Path, help="write guidance.csv here (without --log's other files)")
     p.add_argument("--plot", type=Path, help="write a height-over-time plot of the landing (needs matplotlib)")
     p.add_argument("--config", type=Path)
     p.add_argument("--timeout", type=float, default=600.0, help="give up after this many wall seconds")
@@ -207,7 +211,16 @@ def main(argv: list[str] | None = None) -> int:
         cfg = load_config(args.config, vars(args))
         key = read_key_file(args.signing_key) if args.signing_key else None  # KeyFileError is a ValueError
         summary = run(
-            cfg, args.connect, args.policy, key, args.log, args.summary_json, args.timeout, args.quiet, args.plot
+            cfg,
+            args.connect,
+            args.policy,
+            key,
+            args.log,
+            args.summary_json,
+            args.timeout,
+            args.quiet,
+            args.plot,
+            args.trace,
         )
     except (ValueError, PolicyFileError, LinkError) as exc:
         print(f"vsqp-companion: {exc}", file=sys.stderr)

@@ -49,6 +49,7 @@ from sitl.ship import RecordedShip, TabulatedShip, load_record_csv, make_ship  #
 from vsqp_common.config import strict_from_dict  # noqa: E402
 from vsqp_common.files import write_json_atomic  # noqa: E402
 from vsqp_common.signing import counters, harden, read_key_file  # noqa: E402
+from vsqp_common.trace import STATE_FIELDS  # noqa: E402
 
 VEHICLE_SYSID = 1
 VEHICLE_COMPID = 1
@@ -87,13 +88,7 @@ STREAMABLE = set(DEFAULT_RATES_HZ) | {"AUTOPILOT_VERSION"}
 MAX_RATE_HZ = 400.0
 
 
-TRUTH_FIELDS = (
-    "wall_s",
-    "t_s",
-    "mode",
-    "armed",
-    *(f"{what}_{axis}" for what in ("pos", "vel", "acc", "pad_pos", "pad_vel", "pad_acc", "cmd") for axis in "ned"),
-)
+TRUTH_FIELDS = ("wall_s", "t_s", "mode", "armed", *STATE_FIELDS)
 
 
 class SitlConfigError(ValueError):

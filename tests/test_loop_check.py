@@ -85,5 +85,9 @@ def test_a_log_without_the_columns_is_one_clear_error(tmp_path, capsys):
     assert "truth.csv: no rows" in err or "guidance.csv: no column" in err
     with pytest.raises(loop_check.LoopCheckError, match="guidance.csv: no column pos_n"):
         loop_check.check(tmp_path / "log" / "guidance.csv", tmp_path / "truth.csv")
+    blank = tmp_path / "blank.csv"  # a cell left empty: an error, not columns of unequal length
+    _write(blank, ("wall_s", "t_s"), [{"wall_s": 1.0, "t_s": 0.0}, {"wall_s": 2.0, "t_s": ""}])
+    with pytest.raises(loop_check.LoopCheckError, match="blank.csv"):
+        loop_check.read_rows(blank, ("wall_s", "t_s"))
     assert loop_check.main(["--log", str(tmp_path / "nowhere"), "--truth", str(tmp_path / "truth.csv")]) == 2
     assert "No such file" in capsys.readouterr().err

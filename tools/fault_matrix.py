@@ -131,7 +131,8 @@ def run_landing(
                 [py, "-m", "companion.cli", "--connect", f"udp:127.0.0.1:{comp_port}", *law]
                 + ["--quiet", "--summary-json", str(tmp / "summary.json"), "--timeout", str(timeout_s)]
                 + list(cell.companion)
-                + ["--log", str(tmp / "log")],
+                + ["--trace", str(tmp / "guidance.csv")]  # for the loop column; the flight log only if kept
+                + (["--log", str(tmp / "log")] if keep is not None else []),
                 timeout=timeout_s + 30,
                 **quiet,
             )
@@ -189,7 +190,7 @@ def _loop(folder: Path) -> dict:
     age of the state guidance was given (its height over the pad) and the median latency
     of its commands (None without guidance steps)."""
     try:
-        r = check(folder / "log" / "guidance.csv", folder / "truth.csv")
+        r = check(folder / "guidance.csv", folder / "truth.csv")
     except LoopCheckError:
         return {"state_age_s": None, "command_latency_s": None}
     return {"state_age_s": r["fields"]["rel_pos_d"]["age_s"], "command_latency_s": r["command_latency_s"]["median"]}

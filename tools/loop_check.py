@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from vsqp_common.files import write_json_atomic
+from vsqp_common.trace import STATE_FIELDS
 
 AXES = "ned"
 MAX_AGE_S = 0.5
@@ -47,7 +48,7 @@ class LoopCheckError(ValueError):
 
 
 def read_rows(path: Path, need: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """A CSV with a header as float columns (non-numeric columns other than ``need`` are dropped)."""
+    """The ``need`` columns of a CSV with a header, as floats (the other columns are not read)."""
     try:
         with open(path, newline="") as f:
             rows = list(csv.DictReader(f))
@@ -59,27 +60,22 @@ def read_rows(path: Path, need: tuple[str, ...]) -> dict[str, np.ndarray]:
     if missing:
         raise LoopCheckError(f"{path}: no column {', '.join(missing)}")
     try:
-        return {c: np.array([float(r[c]) for r in rows if r[c] not in ("", None)]) for c in need}
-    except ValueError as exc:
+        return {c: np.array([float(r[c]) for r in rows]) for c in need}
+    except (ValueError, TypeError) as exc:  # a blank or short row: one error, not columns of unequal length
         raise LoopCheckError(f"{path}: {exc}") from None
 
 
-KIN = tuple(f"{what}_{a}" for what in ("pos", "vel", "acc", "pad_pos", "pad_vel", "pad_acc", "cmd") for a in AXES)
+KIN = STATE_FIELDS
 
 
 def seen_quantities(r: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The quantities a guidance law is given, from either log's columns."""
-    out = {}
-    for a in AXES:
-        out[f"rel_pos_{a}"] = r[f"pos_{a}"] - r[f"pad_pos_{a}"]
-    for a in AXES:
-        out[f"rel_vel_{a}"] = r[f"vel_{a}"] - r[f"pad_vel_{a}"]
-    for a in AXES:
-        out[f"acc_{a}"] = r[f"acc_{a}"]
-    out["pad_vel_d"] = r["pad_vel_d"]
-    out["pad_acc_d"] = r["pad_acc_d"]
-    out["vel_d"] = r["vel_d"]
-    return out
+    return {
+        **{f"rel_pos_{a}": r[f"pos_{a}"] - r[f"pad_pos_{a}"] for a in AXES},
+        **{f"rel_vel_{a}": r[f"vel_{a}"] - r[f"pad_vel_{a}"] for a in AXES},
+        **{f"acc_{a}": r[f"acc_{a}"] for a in AXES},
+        **{name: r[name] for name in ("pad_vel_d", "pad_acc_d", "vel_d")},
+    }
 
 
 def check(guidance_csv: Path, truth_csv: Path) -> dict:

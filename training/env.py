@@ -386,7 +386,8 @@ class LandingCore:
             v = self.vehicle
             return Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen(), self._heave_hist())
         seen = np.einsum("hn,hknc->knc", self.obs_weights, self.seen_hist)
-        seen[2] = np.einsum("hn,hnc->nc", self.acc_weights, self.seen_hist[:, 2])
+        if self.cfg.accel_age_s[1] > 0:  # the acceleration older still
+            seen[2] = np.einsum("hn,hnc->nc", self.acc_weights, self.seen_hist[:, 2])
         return Kinematics(*seen, self._heave_hist())
 
     def _heave_hist(self) -> np.ndarray | None:
