@@ -21,7 +21,15 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink import mavutil
 
-from companion.estimator import ClockOffset, Kinematic, RoundTrip, ShipEstimator, VehicleClock, VehicleEstimator
+from companion.estimator import (
+    ClockOffset,
+    InnerLoopModel,
+    Kinematic,
+    RoundTrip,
+    ShipEstimator,
+    VehicleClock,
+    VehicleEstimator,
+)
 from companion.guidance import GuidanceLaw, HoverHold, Kinematics
 from companion.observation import ACCEL_LIMIT_NED_M_S2
 from companion.supervisor import Limits, Phase, Supervisor, Verdict
@@ -78,6 +86,13 @@ class CompanionConfig:
     downlink-only delay it helped, on the fault matrix's symmetric 50 ms cell it did not
     (docs/reliability.md, "The 50 ms cell taken apart")."""
     max_lead_s: float = 0.4
+    accel_model: bool = True
+    """Carry the vehicle's measured acceleration from its IMU sample's instant to the
+    guidance step's with the inner-loop model driven by the targets sent
+    (:class:`~companion.estimator.InnerLoopModel`). The IMU sample is up to 50 ms old at
+    20 Hz, more on a lossy link; the policy trained on an acceleration as fresh as the
+    position. Off: the latest sample as it is (docs/reliability.md, "The acceleration
+    carried by the inner-loop model")."""
     limits: Limits = field(default_factory=Limits)
 
     def __post_init__(self) -> None:
@@ -111,6 +126,22 @@ def guidance_row(now_s: float, k: Kinematics, accel: np.ndarray) -> dict[str, fl
     return dict(zip(TRACE_FIELDS, (now_s, *values.tolist()), strict=True))
 
 
+IMU_STAMP_WINDOW_S = (1.0, 0.05)  # before, after the arrival
+
+
+def imu_stamp(time_usec: int, arrival_s: float) -> float:
+    """A HIGHRES_IMU sample's instant on the vehicle clock: its ``time_usec`` (since boot on
+    ArduPilot, PX4 and the SITL) when that is within a second before its arrival, else
+    the arrival (an autopilot stamping another epoch). A stamp a little after the arrival
+    is the clock's own lag (it keeps the fastest delivery's offset, in whole ms): the
+    arrival then."""
+    t = time_usec * 1e-6
+    before, after = IMU_STAMP_WINDOW_S
+    if not math.isfinite(arrival_s) or not arrival_s - before <= t <= arrival_s + after:
+        return arrival_s
+    return min(t, arrival_s)
+
+
 def _rel_speed(sample: dict[str, float]) -> float:
     """A contact sample's vertical speed relative to the pad, as the beacon gives the pad's."""
     return abs(sample["vel_d"] - sample["pad_vel_d"])
@@ -126,7 +157,7 @@ class Companion:
         self.log = log or (lambda text: None)
         self.trace = trace or (lambda row: None)  # each guidance step: what the law saw and sent
         self.clock = VehicleClock()
-        self.vehicle = VehicleEstimator()
+        self.vehicle = VehicleEstimator(InnerLoopModel() if cfg.accel_model else None)
         self.ship = ShipEstimator()
         self.ship_clock = ClockOffset()
         self.supervisor = Supervisor(cfg.limits, cfg.approach_height_m)
@@ -200,13 +231,13 @@ class Companion:
                 self.counts["rejected"] += 1
                 self._note_rejection("implausible LOCAL_POSITION_NED")
         elif mtype == "ATTITUDE":
-            if self.vehicle.on_attitude(msg.roll, msg.pitch, msg.yaw):
+            if self.vehicle.on_attitude(msg.roll, msg.pitch, msg.yaw, msg.time_boot_ms / 1000.0):
                 self.seen["ATTITUDE"] = now
             else:
                 self.counts["rejected"] += 1
                 self._note_rejection("implausible ATTITUDE")
         elif mtype == "HIGHRES_IMU":
-            if self.vehicle.on_specific_force(now, (msg.xacc, msg.yacc, msg.zacc)):
+            if self.vehicle.on_specific_force(imu_stamp(msg.time_usec, now), (msg.xacc, msg.yacc, msg.zacc)):
                 self.seen["HIGHRES_IMU"] = now
             else:
                 self.counts["rejected"] += 1
@@ -720,9 +751,20 @@ class Companion:
         self._emit(self.out.velocity, "velocity_setpoints", np.asarray(vel, float), now)
 
     def _emit(self, send, counter: str, values: np.ndarray, now: float) -> None:
-        """Send a target while the vehicle is ours (GUIDED, armed); never a non-finite one."""
+        """Send a target while the vehicle is ours (GUIDED, armed); never a non-finite one.
+        An acceleration target drives the inner-loop model from when it should be on board
+        (a round trip on the vehicle clock, which lags the vehicle by the downlink); anything
+        else leaves the model not knowing what is flown."""
+        model = self.vehicle.model
         if not self.guided_armed() or not np.all(np.isfinite(values)):
+            if model is not None:
+                model.reset()
             return
+        if model is not None:
+            if counter == "setpoints":
+                model.command(now + (self.round_trip.estimate_s() or 0.0), values)
+            else:
+                model.reset()
         send(values, int(now * 1000) if math.isfinite(now) else 0)
         self.counts[counter] += 1
         self.commanding = True

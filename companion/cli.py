@@ -193,6 +193,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="F",
         help="fly guidance on the state F times the measured round trip ahead (0: off; 0.5: a symmetric downlink)",
     )
+    p.add_argument(
+        "--accel-model",
+        choices=("on", "off"),
+        help="carry the IMU acceleration to each step's instant with the inner-loop model (default on)",
+    )
     p.add_argument("--takeoff", action="store_true", default=None, help="take off from the deck first")
     p.add_argument("--signing-key", type=Path)
     p.add_argument("--log", type=Path, help="folder for the flight tlog, log, summary, guidance.csv")
@@ -207,6 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.accel_model is not None:
+        args.accel_model = args.accel_model == "on"
     try:
         cfg = load_config(args.config, vars(args))
         key = read_key_file(args.signing_key) if args.signing_key else None  # KeyFileError is a ValueError

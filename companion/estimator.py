@@ -8,6 +8,9 @@ the vehicle time (seconds) at which each sample is valid. Nothing here reads a c
 - :class:`VehicleEstimator`: position and velocity from LOCAL_POSITION_NED, measured
   acceleration from HIGHRES_IMU's body specific force rotated by ATTITUDE (plus
   gravity), extrapolated to the query time.
+- :class:`InnerLoopModel`: the acceleration the inner loop flies for the targets sent
+  (the model the policy trained on), which carries the measured acceleration from its
+  sample's instant to the query time.
 - :class:`ShipEstimator`: pad position from the beacon's GLOBAL_POSITION_INT converted
   to local NED on the vehicle's EKF origin (pymap3d), velocity from the message,
   acceleration from successive velocities (:class:`PadAccelFilter`), predicted between
@@ -28,6 +31,7 @@ import numpy as np
 import pymap3d
 
 from companion.observation import HEAVE_LAGS_S
+from sitl.vehicle import ACC, discretise
 
 GRAVITY_M_S2 = 9.80665
 
@@ -250,20 +254,116 @@ class Kinematic:
         )
 
 
+class InnerLoopModel:
+    """The acceleration the inner loop flies for the acceleration targets sent.
+
+    ``sitl.vehicle``'s model of the ANDI loop (the one the policy trained on), run on a
+    grid of vehicle time, each target from the instant it is expected on board. It carries
+    a measured acceleration from its sample's instant ``t0`` to another ``t1``:
+    ``a(t1) = a_meas(t0) + m(t1) - m(t0)``. The measurement keeps what the model lacks (a
+    gust, a gain error); the model gives only the change. The IMU streams at 20 Hz and a
+    jittery link delivers it late, so without this the acceleration reads 50-75 ms older
+    than the position (docs/reliability.md, "What the companion sees").
+
+    Trusted once it has run :attr:`WARMUP_S` on our targets; :meth:`reset` when the vehicle
+    flies anything else (a velocity hold, another mode).
+    """
+
+    DT_S = 0.005
+    HISTORY_S = 1.0  # how far back a sample may be carried from
+    WARMUP_S = 0.5  # the model's own start-up transient has died out by then
+    MAX_CHANGE_M_S2 = 10.0  # a larger change than this is not the inner loop's
+    MAX_GAP_S = 10.0  # not asked for this long: no landing is flown on it
+
+    def __init__(self, order: int = 4) -> None:
+        model = discretise(order, self.DT_S)
+        self.ad, self.bd = model.ad[ACC:, ACC:], model.bd[ACC:]
+        self.reset()
+
+    def reset(self) -> None:
+        self.x: np.ndarray | None = None  # (n, 3): the model's state at t_s
+        self.t_s = -math.inf
+        self.since_s = math.inf
+        self.u = np.zeros(3)
+        self.pending: deque[tuple[float, np.ndarray]] = deque()
+        self.hist_t0_s = -math.inf  # the instant of hist[0]; hist[i] is DT_S * i later
+        self.hist: deque[np.ndarray] = deque(maxlen=round(self.HISTORY_S / self.DT_S) + 1)
+
+    def command(self, t_s: float, accel: np.ndarray) -> None:
+        """A target sent, expected on board from vehicle time ``t_s``."""
+        u = np.asarray(accel, float).copy()
+        if not (math.isfinite(t_s) and np.all(np.isfinite(u))):
+            return
+        if self.x is None:  # start as if the first target had been held: its response is itself
+            self.x = np.linalg.solve(np.eye(len(self.bd)) - self.ad, np.outer(self.bd, u))
+            self.t_s = self.since_s = self.hist_t0_s = t_s
+            self.u = u
+            self.hist.append(self.x[0].copy())
+            return
+        last = self.pending[-1][0] if self.pending else self.t_s
+        self.pending.append((max(t_s, last), u))
+
+    def advance(self, t_s: float) -> None:
+        """Run the model up to ``t_s`` (a gap longer than :attr:`MAX_GAP_S` forgets it)."""
+        if self.x is None or not math.isfinite(t_s) or t_s <= self.t_s:
+            return
+        steps = int((t_s - self.t_s) / self.DT_S + 1e-6)
+        if steps > self.MAX_GAP_S / self.DT_S:
+            self.reset()
+            return
+        for _ in range(steps):
+            while self.pending and self.pending[0][0] <= self.t_s + 1e-6:  # the grid's float drift
+                self.u = self.pending.popleft()[1]
+            self.x = self.ad @ self.x + np.outer(self.bd, self.u)
+            self.t_s += self.DT_S
+            if len(self.hist) == self.hist.maxlen:
+                self.hist_t0_s += self.DT_S
+            self.hist.append(self.x[0].copy())
+
+    def output(self, t_s: float) -> np.ndarray | None:
+        """The model's acceleration at ``t_s`` within its history, else None."""
+        f = (t_s - self.hist_t0_s) / self.DT_S
+        if not (math.isfinite(f) and -1e-6 <= f <= len(self.hist) - 1 + 1e-6):
+            return None
+        f = min(max(f, 0.0), len(self.hist) - 1.0)
+        i = min(int(f), len(self.hist) - 2) if len(self.hist) > 1 else 0
+        w = f - i
+        return self.hist[i] if w == 0.0 else (1.0 - w) * self.hist[i] + w * self.hist[i + 1]
+
+    def change(self, t0_s: np.ndarray, t1_s: float) -> np.ndarray | None:
+        """The model's acceleration change per axis from ``t0_s`` (3,) to ``t1_s``; None
+        unless trusted there."""
+        t0_s = np.asarray(t0_s, float)
+        if self.x is None or not np.all(t0_s >= self.since_s + self.WARMUP_S):
+            return None
+        self.advance(max(t1_s, *t0_s))
+        m1 = self.output(min(t1_s, self.t_s))
+        m0 = [self.output(t) for t in t0_s]
+        if m1 is None or any(m is None for m in m0):
+            return None
+        delta = m1 - np.array([m[i] for i, m in enumerate(m0)])
+        return delta if np.max(np.abs(delta)) <= self.MAX_CHANGE_M_S2 else None
+
+
 class VehicleEstimator:
-    """The vehicle's p, v (LOCAL_POSITION_NED) and measured a (HIGHRES_IMU + ATTITUDE)."""
+    """The vehicle's p, v (LOCAL_POSITION_NED) and measured a (HIGHRES_IMU + ATTITUDE),
+    the acceleration carried to the query time by an :class:`InnerLoopModel` if given."""
 
     MAX_SPEED_M_S = 60.0
     MAX_ACCEL_M_S2 = 30.0
     MAX_RANGE_M = 100_000.0  # farther from the EKF origin than this is garbage
+    PAIRING_S = 0.5  # an attitude stamped farther than this from the IMU sample is not its pair
 
-    def __init__(self) -> None:
+    def __init__(self, model: InnerLoopModel | None = None) -> None:
+        self.model = model
         self.pos_t_s = -math.inf
         self.pos = np.zeros(3)
         self.vel = np.zeros(3)
         self.acc = np.zeros(3)
         self.acc_t_s = -math.inf
         self.attitude: tuple[float, float, float] | None = None
+        self.attitude_t_s = -math.inf
+        self.acc_from_s = np.full(3, -math.inf)  # per axis, the instant the acceleration reads
         self.rejected = 0
 
     def on_local_position(self, t_s: float, pos: tuple[float, float, float], vel: tuple[float, float, float]) -> bool:
@@ -277,11 +377,12 @@ class VehicleEstimator:
         self.pos_t_s, self.pos, self.vel = t_s, np.array(pos, float), np.array(vel, float)
         return True
 
-    def on_attitude(self, roll: float, pitch: float, yaw: float) -> bool:
+    def on_attitude(self, roll: float, pitch: float, yaw: float, t_s: float = -math.inf) -> bool:
         if not finite(roll, pitch, yaw) or max(abs(roll), abs(pitch), abs(yaw)) > 2 * math.pi:
             self.rejected += 1
             return False
         self.attitude = (roll, pitch, yaw)
+        self.attitude_t_s = t_s if math.isfinite(t_s) else -math.inf
         return True
 
     def on_specific_force(self, t_s: float, f_body: tuple[float, float, float]) -> bool:
@@ -294,14 +395,24 @@ class VehicleEstimator:
             self.rejected += 1
             return False
         self.acc_t_s, self.acc = t_s, acc
+        # In hover the horizontal acceleration is gravity over the tilt: it reads the
+        # attitude's instant (older or newer than the sample on a jittery link), the
+        # vertical the sample's.
+        t_att = self.attitude_t_s if abs(self.attitude_t_s - t_s) <= self.PAIRING_S else t_s
+        self.acc_from_s = np.array([t_att, t_att, t_s])
         return True
 
     def age_s(self, now_s: float) -> float:
         return now_s - min(self.pos_t_s, self.acc_t_s)
 
+    def acceleration(self, t_s: float) -> np.ndarray:
+        """The measured acceleration, carried to ``t_s`` by the model where it is trusted."""
+        delta = None if self.model is None else self.model.change(self.acc_from_s, t_s)
+        return self.acc if delta is None else self.acc + delta
+
     def state(self, now_s: float) -> Kinematic:
-        """Position and velocity extrapolated to ``now_s`` with the measured acceleration."""
-        return Kinematic(self.pos_t_s, self.pos, self.vel, self.acc).predict(now_s)
+        """Position and velocity extrapolated to ``now_s`` with the acceleration there."""
+        return Kinematic(self.pos_t_s, self.pos, self.vel, self.acceleration(now_s)).predict(now_s)
 
 
 class PadAccelFilter:

@@ -83,7 +83,7 @@ CELLS: list[Cell] = [
 ]
 REDUCED = ("loss 10% latency 50 ms", "beacon dropout 3 s", "vehicle gain -20 %")
 # Not in "all": the 50 ms cell taken apart, one direction or one system at a time, and the
-# companion's latency lead (docs/reliability.md, "The 50 ms cell taken apart").
+# companion's latency lead and its acceleration model (docs/reliability.md, "The 50 ms cell taken apart").
 _JITTER = ("--jitter", "0.01")
 DIAGNOSTIC_CELLS: list[Cell] = [
     Cell("latency 50 ms, uplink only", ("--spec", "tools/faults/up50.yaml")),
@@ -94,6 +94,11 @@ DIAGNOSTIC_CELLS: list[Cell] = [
     Cell("loss 0% latency 50 ms, lead 0.5", ("--latency", "0.05", *_JITTER), (), ("--latency-lead", "0.5")),
     Cell("loss 0% latency 50 ms, no jitter", ("--latency", "0.05")),
     Cell("jitter 10 ms, no latency", _JITTER),
+    # the acceleration as the latest IMU sample, not carried by the inner-loop model
+    *(
+        Cell(f"{c.name}, accel model off", c.relay, c.sitl, ("--accel-model", "off"))
+        for c in (_link(0, 0), _link(0.1, 0.05))
+    ),
 ]
 
 
