@@ -86,13 +86,15 @@ class CompanionConfig:
     downlink-only delay it helped, on the fault matrix's symmetric 50 ms cell it did not
     (docs/reliability.md, "The 50 ms cell taken apart")."""
     max_lead_s: float = 0.4
-    accel_model: bool = True
+    accel_model: bool = False
     """Carry the vehicle's measured acceleration from its IMU sample's instant to the
     guidance step's with the inner-loop model driven by the targets sent
     (:class:`~companion.estimator.InnerLoopModel`). The IMU sample is up to 50 ms old at
-    20 Hz, more on a lossy link; the policy trained on an acceleration as fresh as the
-    position. Off: the latest sample as it is (docs/reliability.md, "The acceleration
-    carried by the inner-loop model")."""
+    20 Hz, more on a lossy link, where the policy trained on an acceleration as old as the
+    position; with the model it is (10 % + 50 ms link: 55-65 ms old, as the position, and
+    0.02-0.09 m/s^2 off there, against 100-135 ms and 0.15). Off by default: over the SITL
+    it landed no more (docs/reliability.md, "The acceleration carried by the inner-loop
+    model")."""
     limits: Limits = field(default_factory=Limits)
 
     def __post_init__(self) -> None:
@@ -798,5 +800,6 @@ class Companion:
         out["guid_timeout_s"] = self.guid_timeout_confirmed  # None: not set, or not confirmed
         out["round_trip_s"] = self.round_trip.estimate_s()  # TIMESYNC, vehicle seconds (None: no echo)
         out["lead_s"] = self.lead_s()
+        out["accel_model"] = self.cfg.accel_model  # the acceleration carried by the inner-loop model
         out["messages"] = dict(self.counts, rejected_vehicle=self.vehicle.rejected, rejected_ship=self.ship.rejected)
         return out

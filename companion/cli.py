@@ -196,7 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--accel-model",
         choices=("on", "off"),
-        help="carry the IMU acceleration to each step's instant with the inner-loop model (default on)",
+        help="carry the IMU acceleration to each step's instant with the inner-loop model (default off)",
     )
     p.add_argument("--takeoff", action="store_true", default=None, help="take off from the deck first")
     p.add_argument("--signing-key", type=Path)

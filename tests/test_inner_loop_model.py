@@ -103,20 +103,21 @@ def test_bad_targets_are_ignored_and_a_long_gap_starts_afresh():
 
 def test_targets_sent_drive_the_model_and_a_velocity_target_resets_it():
     out = Outbox()
-    comp = Companion(CompanionConfig(guidance="pid-rel"), PidRel(1), out)
+    comp = Companion(CompanionConfig(guidance="pid-rel", accel_model=True), PidRel(1), out)
     comp.mode, comp.armed = 4, True  # GUIDED (Copter), armed
     assert comp.guided_armed()
     comp._send(np.array([0.5, 0.0, -0.2]), 10.0)
     assert comp.vehicle.model.x is not None and out.setpoints
     comp._send_velocity(np.zeros(3), 10.1)
     assert comp.vehicle.model.x is None
-    off = Companion(CompanionConfig(guidance="pid-rel", accel_model=False), PidRel(1), Outbox())
+    off = Companion(CompanionConfig(guidance="pid-rel"), PidRel(1), Outbox())  # the default
     assert off.vehicle.model is None
+    assert comp.summary()["accel_model"] is True and off.summary()["accel_model"] is False
 
 
 def test_the_accel_model_option_reaches_the_config():
-    assert load_config(None, {"accel_model": False}).accel_model is False
-    assert load_config(None, {}).accel_model is True
+    assert load_config(None, {"accel_model": True}).accel_model is True
+    assert load_config(None, {}).accel_model is False
 
 
 @pytest.mark.parametrize(

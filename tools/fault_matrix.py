@@ -94,9 +94,9 @@ DIAGNOSTIC_CELLS: list[Cell] = [
     Cell("loss 0% latency 50 ms, lead 0.5", ("--latency", "0.05", *_JITTER), (), ("--latency-lead", "0.5")),
     Cell("loss 0% latency 50 ms, no jitter", ("--latency", "0.05")),
     Cell("jitter 10 ms, no latency", _JITTER),
-    # the acceleration as the latest IMU sample, not carried by the inner-loop model
+    # the acceleration carried to each step's instant by the inner-loop model
     *(
-        Cell(f"{c.name}, accel model off", c.relay, c.sitl, ("--accel-model", "off"))
+        Cell(f"{c.name}, accel model", c.relay, c.sitl, ("--accel-model", "on"))
         for c in (_link(0, 0), _link(0.1, 0.05))
     ),
 ]
