@@ -226,6 +226,50 @@ def test_beacon_pad_observation_is_what_the_companion_estimates():
         EnvConfig(pad_observation="true")
 
 
+def test_lost_beacon_fixes_are_predicted_as_the_companion_predicts_them():
+    """beacon_loss: the fixes that arrive, fed to the companion's ShipEstimator, give the
+    pad the env shows the policy at every step, lost fixes predicted alike."""
+    import pymap3d
+
+    from companion.estimator import ShipEstimator
+    from companion.observation import PAD_ACC_D, PAD_VEL_D, REL_POS
+
+    origin = (51.9, 3.5, 5.0)
+    cfg = EnvConfig(ship="paper", observation="deck12-v1", beacon_loss=(0.4, 0.4))
+    core = LandingCore(1, cfg, seeds=[3])
+    core.reset_envs(np.array([0]))
+    est = ShipEstimator()
+    est.set_origin(*origin)
+    ages = []
+    for i in range(40):
+        if i:
+            core.step(np.zeros((1, 3)))
+        ages.append(core.fix_age_s[0])
+        if core.fix_age_s[0] == 0.0:  # this step's fix arrived
+            pad = core.pad
+            lat, lon, alt = pymap3d.ned2geodetic(*pad.pos_ned_m[0], *origin)
+            assert est.on_global_position(i * 0.1, lat, lon, alt, tuple(np.round(pad.vel_ned_m_s[0] * 100) / 100))
+        seen = est.state(i * 0.1)
+        assert core.obs[0, PAD_VEL_D] == pytest.approx(seen.vel_ned_m_s[2], abs=1e-5)
+        assert core.obs[0, PAD_ACC_D] == pytest.approx(seen.acc_ned_m_s2[2], abs=1e-5)
+        rel = core.vehicle.pos_ned_m[0] - seen.pos_ned_m
+        np.testing.assert_allclose(core.obs[0, REL_POS], rel, atol=1e-4)
+    assert 0.2 < np.mean(np.array(ages) > 0) < 0.6 and max(ages) >= 0.2  # fixes lost, some in a row
+    with pytest.raises(ValueError, match="beacon_loss"):
+        EnvConfig(pad_observation="exact", beacon_loss=(0.1, 0.1))
+
+
+def test_beacon_loss_leaves_other_episodes_alone():
+    """The loss's uniform is drawn only when it is set: without it, the same episodes."""
+    base = EnvConfig(ship="paper", observation="deck12-v1", obs_delay_s=(0.05, 0.05))
+    obs, pos = _flown(base, LINK_ACTIONS)
+    again, again_pos = _flown(replace(base, beacon_loss=(0.0, 0.0)), LINK_ACTIONS)
+    np.testing.assert_array_equal(obs, again)
+    lossy, lossy_pos = _flown(replace(base, beacon_loss=(0.5, 0.5)), LINK_ACTIONS)
+    np.testing.assert_allclose(lossy_pos[0], pos[0])  # the same start
+    assert not np.allclose(lossy[:, 9], obs[:, 9])  # the pad's velocity as last heard
+
+
 @pytest.mark.parametrize("ship", ["paper", "seastate:4"])
 def test_heave_history_is_the_pads_past_as_the_companion_interpolates_it(ship):
     """deckhist20-v1's last 8 values are the pad's down position 0.5-4 s ago minus now:

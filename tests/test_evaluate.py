@@ -129,8 +129,12 @@ def test_offline_faults_cells_and_table(tmp_path):
     assert link["obs_delay_s"] == (0.05, 0.05) and link["action_delay_s"] == (0.05, 0.05)
     assert link["action_loss"] == pytest.approx((0.1, 0.1))
     assert offline_faults.cell_settings("gust:0.5") == {"gust_m_s2": (0.5, 0.5)}
+    both = offline_faults.cell_settings("link:50,10+beacon:10")
+    assert both["beacon_loss"] == pytest.approx((0.1, 0.1)) and both["obs_delay_s"] == (0.05, 0.05)
     with pytest.raises(ValueError, match="unknown cell"):
         offline_faults.cell_settings("link:50")
+    with pytest.raises(ValueError, match="unknown cell"):
+        offline_faults.cell_settings("link:50,10+beacon")
     doc = tmp_path / "log.md"
     doc.write_text("# log\n")
     args = ["--guidance", "pid-rel", "--episodes", "6", "--cells", "clean;link:100,0", "--doc", str(doc)]

@@ -10,6 +10,8 @@ Cells (``--cells``, separated by ``;``):
 ``obs:L``             the observation L ms old only (a slow downlink)
 ``act:L``             the command L ms late only (a slow uplink)
 ``gust:S``            wind gusts of S m/s^2 (the SITL's ``--wind``)
+``beacon:P``          P % of the beacon's fixes lost (the last one predicted, as the companion)
+``A+B``               both, e.g. ``link:50,10+beacon:10`` (the SITL's 10 % + 50 ms cell)
 ====================  ================================================================
 
 ``--contact`` ends a landing at contact with the deck within 60 s, as the SITL does,
@@ -51,7 +53,9 @@ SITL = {**CONTACT, "model_order": 6, "physics_substeps": 10}  # and its vehicle 
 
 
 def cell_settings(cell: str) -> dict[str, Any]:
-    """The env settings of a cell name (see the module docstring)."""
+    """The env settings of a cell name (see the module docstring); ``+`` joins cells."""
+    if "+" in cell:
+        return {k: v for part in cell.split("+") for k, v in cell_settings(part).items()}
     kind, _, arg = cell.partition(":")
     try:
         if kind == "clean" and not arg:
@@ -65,9 +69,11 @@ def cell_settings(cell: str) -> dict[str, Any]:
             return {"obs_delay_s" if kind == "obs" else "action_delay_s": (lat, lat)}
         if kind == "gust":
             return {"gust_m_s2": (float(arg), float(arg))}
+        if kind == "beacon":
+            return {"beacon_loss": (float(arg) / 100,) * 2}
     except ValueError:
         pass
-    raise ValueError(f"unknown cell {cell!r}: use clean, link:MS,PCT, obs:MS, act:MS or gust:S")
+    raise ValueError(f"unknown cell {cell!r}: use clean, link:MS,PCT, obs:MS, act:MS, gust:S or beacon:PCT")
 
 
 def main(argv: list[str] | None = None) -> int:

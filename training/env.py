@@ -57,6 +57,7 @@ obs_delay_s          age of the observation, U(lo, hi) s (interpolated between s
 accel_age_s          extra age of the vehicle's acceleration in it, U(lo, hi) s (a 5th uniform)
 action_delay_s       transport delay of the command, U(lo, hi) s
 action_loss          probability that a step's command is lost (the last one stays)
+beacon_loss          probability that a step's beacon fix is lost (the last one, predicted)
 gust_m_s2            gust strength (Gauss-Markov, 2 s; the SITL's ``--wind``)
 ===================  ==============================================================
 
@@ -105,7 +106,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from companion.estimator import PadAccelFilter
+from companion.estimator import PadAccelFilter, ShipEstimator
 from companion.guidance import Kinematics
 from companion.observation import (
     ACTION_DIM,
@@ -195,6 +196,15 @@ class EnvConfig:
     action_loss: tuple[float, float] = (0.0, 0.0)
     """Domain randomisation: per-episode probability, U(lo, hi), that a step's command is
     lost on the link; the vehicle keeps flying the previous one."""
+    beacon_loss: tuple[float, float] = (0.0, 0.0)
+    """Domain randomisation: per-episode probability, U(lo, hi), that a step's beacon fix
+    is lost (``pad_observation`` beacon). The policy then sees the last fix predicted as
+    ``ShipEstimator`` predicts it (with the filter's acceleration for up to 0.3 s), and
+    the filter is fed the next fix that arrives, over the longer interval. Over the SITL a
+    10 % lossy link leaves about 12 % of the guidance steps on a fix 100-150 ms old, whose
+    pad velocity is 0.16 m/s off: the paper model's random walk changes it every 0.1 s
+    (docs/reliability.md, "The beacon fix a lost packet leaves"). Drawn (a 6th uniform)
+    only when set. The heave history stays exact."""
     gust_m_s2: tuple[float, float] = (0.0, 0.0)
     """Domain randomisation: per-episode strength of wind gusts, U(lo, hi) m/s^2 of
     standard deviation, as the SITL's ``--wind``: a first-order Gauss-Markov acceleration
@@ -215,12 +225,15 @@ class EnvConfig:
             ("accel_age_s", top),
             ("action_delay_s", top),
             ("action_loss", 1.0),
+            ("beacon_loss", 1.0),
             ("gust_m_s2", 5.0),
         )
         for name, top_value in limits:
             lo, hi = getattr(self, name)
             if not (0.0 <= lo <= hi <= top_value):
                 raise ValueError(f"{name} must be a range 0 <= lo <= hi <= {top_value:g}, got {(lo, hi)}")
+        if self.beacon_loss[1] > 0 and self.pad_observation != "beacon":
+            raise ValueError("beacon_loss needs pad_observation 'beacon' (the exact pad has no fixes to lose)")
 
     @property
     def link_randomised(self) -> bool:
@@ -236,6 +249,7 @@ class EnvConfig:
             accel_age_s=(0.0, 0.0),
             action_delay_s=(0.0, 0.0),
             action_loss=(0.0, 0.0),
+            beacon_loss=(0.0, 0.0),
             gust_m_s2=(0.0, 0.0),
         )
 
@@ -296,6 +310,10 @@ class LandingCore:
         # The pad as the companion sees it (pad_observation: beacon): quantised velocity, estimated acceleration.
         self.pad_vel_seen = np.zeros((self.n, 3))
         self.pad_acc_filter = PadAccelFilter((self.n, 3))  # its ``acc`` is the estimate
+        # The last beacon fix that arrived (beacon_loss): pad position, velocity, and its age.
+        self.beacon_p = np.zeros(self.n)
+        self.fix_pos = np.zeros((self.n, 3))
+        self.fix_age_s = np.zeros(self.n)
         # The pad's down position over the last seconds, newest first (deckhist layouts only).
         self.heave_lags = np.zeros(0, dtype=np.intp)
         if self.layout.has("pad_heave_hist_d"):
@@ -332,7 +350,8 @@ class LandingCore:
         # 4 more for link faults and gusts, drawn only when configured (older configs keep their
         # episodes), and a 5th for the acceleration's extra age, only when that is
         n_link = (5 if cfg.accel_age_s[1] > 0 else 4) if cfg.disturbed else 0
-        draws = np.array([self.rngs[i].random(n_ship + 11 + n_link) for i in index])
+        n_beacon = 1 if cfg.beacon_loss[1] > 0 else 0  # and one for the beacon's loss, only when set
+        draws = np.array([self.rngs[i].random(n_ship + 11 + n_link + n_beacon) for i in index])
         pad = self.ship.reset(index, draws[:, :n_ship] if ship_uniforms is None else ship_uniforms)
         for mine, new in zip(self.pad, pad, strict=True):
             mine[index] = new
@@ -344,8 +363,10 @@ class LandingCore:
         self.command[index] = 0.0
         if self.sent is not None:
             self.sent[index] = 0.0
+        if n_beacon:
+            self.beacon_p[index] = _uniform(cfg.beacon_loss, draws[:, -1])
         if n_link:
-            link = draws[:, n_ship + 11 :]
+            link = draws[:, n_ship + 11 : n_ship + 11 + n_link]
             obs_delay = _uniform(cfg.obs_delay_s, link[:, 0])
             self.obs_weights[:, index] = _delay_weights(obs_delay / cfg.dt_s)
             extra = _uniform(cfg.accel_age_s, link[:, 4]) if link.shape[1] > 4 else 0.0
@@ -367,6 +388,8 @@ class LandingCore:
         self.dist[:, index] = distances(pos - pad.pos_ned_m, vel - pad.vel_ned_m_s)
         self.pad_vel_seen[index] = beacon_velocity(pad.vel_ned_m_s)
         self.pad_acc_filter.reset(index, self.pad_vel_seen[index])
+        self.fix_pos[index] = pad.pos_ned_m
+        self.fix_age_s[index] = 0.0
         if self.heave_lags.size:
             depth = len(self.heave_buf)
             past = self.ship.state(np.repeat(-cfg.dt_s * np.arange(depth), index.size), np.tile(index, depth))
@@ -440,12 +463,36 @@ class LandingCore:
         if self.cfg.pad_observation == "exact":
             return self.pad
         # a copy: the filter updates its estimate in place, a PadState handed out must not change
-        return PadState(self.pad.pos_ned_m, self.pad_vel_seen, self.pad_acc_filter.acc.copy())
+        acc = self.pad_acc_filter.acc.copy()
+        if self.cfg.beacon_loss[1] == 0:
+            return PadState(self.pad.pos_ned_m, self.pad_vel_seen, acc)
+        # the last fix that arrived, predicted as ShipEstimator.state does
+        age = self.fix_age_s[:, None]
+        t_acc = np.minimum(age, ShipEstimator.ACCEL_HORIZON_S)
+        vel = self.pad_vel_seen + acc * t_acc
+        pos = self.fix_pos + self.pad_vel_seen * t_acc + 0.5 * acc * t_acc**2 + vel * (age - t_acc)
+        return PadState(pos, vel, np.where(age > ShipEstimator.ACCEL_HORIZON_S, 0.0, acc))
+
+    _FILTER_STATE = ("vel", "acc", "p00", "p01", "p11", "r", "meas1", "meas2", "dt1", "samples")
 
     def _beacon_update(self) -> None:
-        """One beacon fix per guidance step, estimated as ShipEstimator does."""
-        self.pad_vel_seen = beacon_velocity(self.pad.vel_ned_m_s)
-        self.pad_acc_filter.update(self.pad_vel_seen, self.cfg.dt_s)
+        """One beacon fix per guidance step, estimated as ShipEstimator does; with
+        ``beacon_loss``, the lost ones leave the last fix and the filter as they were."""
+        vel = beacon_velocity(self.pad.vel_ned_m_s)
+        if self.cfg.beacon_loss[1] == 0:
+            self.pad_vel_seen = vel
+            self.pad_acc_filter.update(vel, self.cfg.dt_s)
+            return
+        f = self.pad_acc_filter
+        lost = np.array([rng.random() for rng in self.rngs]) < self.beacon_p
+        kept = {name: getattr(f, name)[lost].copy() for name in self._FILTER_STATE}
+        f.update(vel, self.fix_age_s + self.cfg.dt_s)
+        for name, value in kept.items():
+            getattr(f, name)[lost] = value
+        got = ~lost
+        self.pad_vel_seen = np.where(got[:, None], vel, self.pad_vel_seen)
+        self.fix_pos[got] = self.pad.pos_ned_m[got]
+        self.fix_age_s = np.where(got, 0.0, self.fix_age_s + self.cfg.dt_s)
 
     def step(self, action: np.ndarray) -> dict[str, np.ndarray]:
         """Advance every slot by one guidance step; returns the per-slot step result."""

@@ -100,7 +100,16 @@ class Stage:
 
 # What a stage may change in the env: randomisation ranges, not the episode's shape.
 STAGE_ENV_KEYS = frozenset(
-    {"model_gain_spread", "model_lag_max_s", "obs_delay_s", "accel_age_s", "action_delay_s", "action_loss", "gust_m_s2"}
+    {
+        "model_gain_spread",
+        "model_lag_max_s",
+        "obs_delay_s",
+        "accel_age_s",
+        "action_delay_s",
+        "action_loss",
+        "beacon_loss",
+        "gust_m_s2",
+    }
 )
 
 
