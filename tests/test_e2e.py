@@ -1,6 +1,7 @@
 """End to end: vsqp-companion against the SITL over loopback (each test its own pair)."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -8,6 +9,7 @@ import pytest
 
 from tests.conftest import REPO
 from tests.sitl_harness import free_udp_port, mavlink, mavutil, set_mode, wait_for
+from tools import obs_replay
 from tools.loop_check import check
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
@@ -127,6 +129,11 @@ def test_landing_on_the_paper_ship(flight, guidance, tmp_path):
     for name in ("rel_pos_n", "rel_pos_d", "rel_vel_d"):
         assert loop["fields"][name]["age_s"] < 0.5 and loop["fields"][name]["rms_at_age"] < 0.3, (name, loop)
     assert loop["command_latency_s"]["found"] >= 0.8 * loop["steps"] and loop["command_latency_s"]["median"] < 0.3
+    if guidance == "ppo":  # the companion's estimators replayed from the tlog give the logged commands
+        r = obs_replay.replay(tmp_path / "log", truth)
+        assert r["steps"] > 20 and max(r["replayed_command_rms"].values()) < 0.05, r
+        assert all(math.isfinite(v) for v in r["command_rms"].values())
+        assert sum(b["share"] for b in r["pad_velocity_by_fix_age"]) == pytest.approx(1.0, abs=1e-3)
     assert s["outcome"] in ("landed", "crashed"), (s, out)
     assert rc == (0 if s["outcome"] == "landed" else 1)
     sitl_impact = impact_from_sitl(f)  # the autopilot's own contact report agrees with the companion's

@@ -91,3 +91,24 @@ def test_a_log_without_the_columns_is_one_clear_error(tmp_path, capsys):
         loop_check.read_rows(blank, ("wall_s", "t_s"))
     assert loop_check.main(["--log", str(tmp_path / "nowhere"), "--truth", str(tmp_path / "truth.csv")]) == 2
     assert "No such file" in capsys.readouterr().err
+
+
+def test_obs_replay_refuses_what_it_cannot_replay(tmp_path, capsys):
+    """tools.obs_replay: a landing flown by another law, or a folder without its files, is
+    one clear error and exit 2 (the replay itself is tested on the e2e ppo landing)."""
+    import json
+
+    from tools import obs_replay
+
+    log = tmp_path / "log"
+    log.mkdir()
+    truth = tmp_path / "truth.csv"
+    truth.write_text("t_s\n0\n")
+    assert obs_replay.main(["--log", str(log), "--truth", str(truth)]) == 2
+    assert "summary.json" in capsys.readouterr().err
+    (log / "summary.json").write_text(json.dumps({"guidance": "pid-rel", "policy": ""}))
+    assert obs_replay.main(["--log", str(log), "--truth", str(truth)]) == 2
+    assert "only a ppo landing" in capsys.readouterr().err
+    (log / "summary.json").write_text(json.dumps({"guidance": "ppo", "policy": ""}))
+    assert obs_replay.main(["--log", str(log), "--truth", str(truth)]) == 2
+    assert "truth.csv" in capsys.readouterr().err  # without the state columns

@@ -170,14 +170,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--truth", type=Path, required=True, help="the SITL's --truth-log CSV")
     p.add_argument("--json", type=Path, help="also write the figures here")
     args = p.parse_args(argv)
+    return report("loop_check", lambda: check(args.log / "guidance.csv", args.truth), format_report, args.json)
+
+
+def report(prog: str, compute, fmt, json_path: Path | None, errors: tuple[type[Exception], ...] = ()) -> int:
+    """A report tool's ending: the figures printed (and written to ``json_path``), or one
+    clear error and exit 2 for a log it cannot read."""
     try:
-        r = check(args.log / "guidance.csv", args.truth)
-    except LoopCheckError as exc:
-        print(f"loop_check: {exc}", file=sys.stderr)
+        r = compute()
+    except (LoopCheckError, *errors) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
         return 2
-    print(format_report(r))
-    if args.json is not None:
-        write_json_atomic(args.json, r)
+    print(fmt(r))
+    if json_path is not None:
+        write_json_atomic(json_path, r)
     return 0
 
 
