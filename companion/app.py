@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -326,8 +326,9 @@ class Companion:
     def _track_contact(self, now_s: float) -> None:
         """Touchdown from the estimates: the first state at or below the pad; the impact
         is taken from the last state above it (the one the vehicle hit the deck with).
-        After the contact the samples go on being kept for ``_judge_impact``."""
-        if self.supervisor.phase not in (Phase.LANDING, Phase.TOUCHDOWN):
+        After the contact the samples go on being kept for ``_judge_impact``, and during a
+        climb-out for ``_deck_strike``."""
+        if self.supervisor.phase not in (Phase.LANDING, Phase.TOUCHDOWN, Phase.CLIMB_OUT):
             return
         seen = self._relative_to_pad(now_s)
         if seen is None:
@@ -342,6 +343,12 @@ class Companion:
         }
         if self.supervisor.phase == Phase.TOUCHDOWN:
             self.recent_samples.append(sample)
+            return
+        if self.supervisor.phase == Phase.CLIMB_OUT:
+            self.recent_samples.append(sample)
+            while now_s - self.recent_samples[0]["t"] > self.IMPACT_WINDOW_S:
+                self.recent_samples.popleft()
+            self.last_height_m = height
             return
         on_ground = self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
         if (height <= 0.0 or on_ground) and self.touchdown is None:
@@ -729,13 +736,34 @@ class Companion:
         hand-back. The pilot taking the vehicle (a mode change, a disarm) ends it at once."""
         if not self.guided_armed():
             self.commanding = False
-            self._finish("aborted", f"{self.abort_reason}; vehicle left GUIDED during the climb-out")
+            struck = self._deck_strike()
+            if struck is not None:
+                self.touchdown = struck
+                self._finish(
+                    "aborted",
+                    f"{self.abort_reason}; the deck struck the vehicle during the climb-out ({struck.v_rel_z:.2f} m/s)",
+                )
+                return
+            left = "was disarmed" if not self.armed else "left GUIDED"
+            self._finish("aborted", f"{self.abort_reason}; vehicle {left} during the climb-out")
             return
         height = self._height_over_last_fix()
         if height >= self.CLIMB_OUT_HEIGHT_M or now - self.supervisor.phase_since_s >= self.CLIMB_OUT_MAX_S:
             self._hand_back(now, f"{self.abort_reason}; climbed out to {height:.1f} m over the deck")
             return
         self._send_velocity(self.hold_velocity(None, clearance_m=self.CLIMB_OUT_HEIGHT_M), now)
+
+    def _deck_strike(self) -> Touchdown | None:
+        """A climb-out ended by a disarm on the deck (the autopilot's crash disarm, or
+        landed): the deck rose into the vehicle while it climbed away. Its impact is the
+        hardest of the last CONTACT_WINDOW_S of samples, and its verdict "abort", so the
+        summary says the companion was aborting on fresh data when it was struck."""
+        near = self.last_height_m < self.FALSE_CONTACT_M or self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+        if self.armed or not near or not self.recent_samples:
+            return None
+        last = self.recent_samples[-1]["t"]
+        window = [x for x in self.recent_samples if last - x["t"] <= self.CONTACT_WINDOW_S]
+        return replace(self._touchdown_from(max(window, key=_rel_speed)), verdict="abort")
 
     def _finish(self, outcome: str, reason: str) -> None:
         self.outcome = outcome

@@ -235,7 +235,7 @@ def test_stale_beacon_holds_then_aborts_and_hands_back():
     assert comp.summary()["safety_events"]["hold"] > 0
 
 
-def abort_near_the_deck(pilot_takes_over=False, vehicle_silent=False):
+def abort_near_the_deck(pilot_takes_over=False, vehicle_silent=False, struck_by_deck=False):
     """A landing that runs past the time limit 0.4 m over the pad: the abort must climb
     clear of the deck before it hands back (the autopilot's LOITER holds height over the
     sea, and a heaving deck rises into it). The test's vehicle flies the velocity targets."""
@@ -248,7 +248,14 @@ def abort_near_the_deck(pilot_takes_over=False, vehicle_silent=False):
     assert comp.supervisor.phase == Phase.LANDING
     heights = []
     for _ in range(200):
-        if out.velocities and comp.supervisor.phase == Phase.CLIMB_OUT:
+        if struck_by_deck and comp.supervisor.phase == Phase.CLIMB_OUT:
+            if world.veh[1][2] <= 0.0:  # the deck comes up at 0.8 m/s relative, just under the vehicle
+                world.veh[0], world.veh[1] = np.array([0.0, 0.0, -0.04]), np.array([0.0, 0.0, 0.8])
+            else:  # and strikes it: the autopilot's crash disarm
+                world.veh[0], world.veh[1] = np.zeros(3), np.zeros(3)
+                world.armed = False
+                world.feed(heartbeat(world.mode, world.armed))
+        elif out.velocities and comp.supervisor.phase == Phase.CLIMB_OUT:
             world.veh[1] = out.velocities[-1][1]
             world.veh[0] = world.veh[0] + world.veh[1] * 0.05
             heights.append(-world.veh[0][2])
@@ -276,6 +283,17 @@ def test_a_climb_out_on_a_silent_vehicle_link_hands_back_after_its_time_limit():
     comp, out, heights = abort_near_the_deck(vehicle_silent=True)
     assert comp.outcome == "aborted" and "climbed out" in comp.reason and out.modes[-1] == 5
     assert len(heights) * 0.05 == pytest.approx(Companion.CLIMB_OUT_MAX_S, abs=0.15)
+
+
+def test_a_deck_strike_during_the_climb_out_is_reported_as_one():
+    """The deck rises into a vehicle that climbs away after an abort and the autopilot
+    disarms it (a crash): the summary says so, with the impact and the verdict "abort"
+    (the companion was aborting on fresh data), not a vehicle that left GUIDED."""
+    comp, out, _ = abort_near_the_deck(struck_by_deck=True)
+    s = comp.summary()
+    assert comp.outcome == "aborted" and "deck struck the vehicle during the climb-out" in comp.reason, comp.reason
+    assert s["at_touchdown"]["verdict"] == "abort" and s["v_rel_z"] is None  # an abort has no landing metrics
+    assert comp.touchdown.v_rel_z == pytest.approx(0.8, abs=0.05)
 
 
 def test_the_pilot_ends_a_climb_out_at_once():

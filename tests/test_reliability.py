@@ -242,3 +242,12 @@ def test_unsafe_touchdowns_are_told_apart_blind_descent_or_hold():
     assert fault_matrix._blind({"at_touchdown": None})  # never saw it coming
     for verdict in ("hold", "abort"):
         assert fault_matrix._in_hold(summary(verdict, vehicle=0.8)) and not fault_matrix._blind(summary(verdict))
+
+
+def test_a_companion_that_fails_to_start_leaves_its_error_in_the_row():
+    """A landing whose companion exits 2 at start-up (here a setting out of range) is a row
+    with its last stderr line, not a silent 'none'."""
+    cell = fault_matrix.Cell("bad setting", companion=("--latency-lead", "5"))
+    row = fault_matrix.run_landing(cell, "pid-rel", 0, 10.0, "paper", 30.0)
+    assert row["companion_rc"] == 2 and row["companion_outcome"] == "none"
+    assert "latency_lead" in row["companion_error"], row

@@ -128,6 +128,7 @@ def run_landing(
             **quiet,
         )
         t0 = time.monotonic()
+        errf = open(tmp / "companion.err", "w")  # noqa: SIM115 (closed below)
         try:
             law = ["--guidance", guidance]
             if guidance.startswith("ppo:"):  # a candidate policy file
@@ -139,11 +140,14 @@ def run_landing(
                 + ["--trace", str(tmp / "guidance.csv")]  # for the loop column; the flight log only if kept
                 + (["--log", str(tmp / "log")] if keep is not None else []),
                 timeout=timeout_s + 30,
-                **quiet,
+                stdout=subprocess.DEVNULL,
+                stderr=errf,
+                cwd=REPO,
             )
         except subprocess.TimeoutExpired:
             rc = -9
         finally:
+            errf.close()
             for proc in (sitl, relay):
                 proc.terminate()
             for proc in (sitl, relay):
@@ -160,6 +164,10 @@ def run_landing(
                 return {}
 
         summary, truth, relay_stats = read("summary.json"), read("sitl.json"), read("relay.json")
+        try:  # what a companion that failed said (a start-up error exits 2 before any summary)
+            error = (tmp / "companion.err").read_text().strip().splitlines()[-1:] if rc not in (0, 1) else []
+        except OSError:
+            error = []
         loop = _loop(tmp)
     touchdowns = truth.get("touchdowns", [])
     first = touchdowns[0] if touchdowns else None
@@ -170,6 +178,7 @@ def run_landing(
         "seed": seed,
         "companion_rc": rc,
         "companion_outcome": summary.get("outcome", "none"),
+        "companion_error": error[0][-300:] if error else "",
         "reason": summary.get("reason", ""),
         "touchdown": first is not None,
         "v_rel_z": impact,
