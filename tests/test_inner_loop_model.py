@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from companion.app import Companion, CompanionConfig, imu_stamp
 from companion.cli import load_config
@@ -131,3 +133,28 @@ def test_the_accel_model_option_reaches_the_config():
 )
 def test_an_imu_sample_is_stamped_with_its_own_instant_when_plausible(time_usec, arrival, expected):
     assert imu_stamp(time_usec, arrival) == pytest.approx(expected)
+
+
+_value = st.one_of(st.floats(-3.0, 3.0), st.sampled_from([math.nan, math.inf, -math.inf, 1e300]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    steps=st.lists(st.tuples(st.floats(0.0, 0.4), st.tuples(_value, _value, _value)), min_size=1, max_size=40),
+    ask=st.lists(st.tuples(st.floats(0.0, 1.5), st.floats(0.0, 1.5)), min_size=1, max_size=10),
+)
+def test_whatever_the_targets_a_carry_is_finite_and_bounded_or_none(steps, ask):
+    """Targets at any spacing, some garbage: every change the model offers is finite and
+    within its bound, or it offers none; a held target changes nothing."""
+    model = InnerLoopModel()
+    t = 0.0
+    for dt, u in steps:
+        t += dt
+        model.command(t, np.array(u))
+    for back, ahead in ask:
+        delta = model.change(np.full(3, t - back), t + ahead)
+        assert delta is None or (np.all(np.isfinite(delta)) and np.max(np.abs(delta)) <= model.MAX_CHANGE_M_S2)
+    held = InnerLoopModel()
+    for k in range(20):
+        held.command(0.1 * k, np.array([1.0, -0.5, 2.0]))
+    assert np.allclose(held.change(np.full(3, 1.0), 1.9), 0.0, atol=1e-9)
