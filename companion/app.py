@@ -772,32 +772,31 @@ class Companion:
         self.log(f"companion: {outcome}: {reason}")
 
     def _send(self, accel: np.ndarray, now: float) -> None:
-        """An acceleration target (guidance, approach, abort), within the action limits."""
+        """An acceleration target (guidance, approach, abort), within the action limits. It
+        drives the inner-loop model from when it should be on board: a round trip on the
+        vehicle clock, which lags the vehicle by the downlink."""
         accel = np.clip(np.asarray(accel, float), -ACCEL_LIMIT_NED_M_S2, ACCEL_LIMIT_NED_M_S2)
-        self._emit(self.out.setpoint, "setpoints", accel, now)
+        if self._emit(self.out.setpoint, "setpoints", accel, now) and self.vehicle.model is not None:
+            self.vehicle.model.command(now + (self.round_trip.estimate_s() or 0.0), accel)
 
     def _send_velocity(self, vel: np.ndarray, now: float) -> None:
-        """A velocity target (holds)."""
+        """A velocity target (holds): the autopilot's own loop flies it, not the model's."""
+        if self.vehicle.model is not None:
+            self.vehicle.model.reset()
         self._emit(self.out.velocity, "velocity_setpoints", np.asarray(vel, float), now)
 
-    def _emit(self, send, counter: str, values: np.ndarray, now: float) -> None:
+    def _emit(self, send, counter: str, values: np.ndarray, now: float) -> bool:
         """Send a target while the vehicle is ours (GUIDED, armed); never a non-finite one.
-        An acceleration target drives the inner-loop model from when it should be on board
-        (a round trip on the vehicle clock, which lags the vehicle by the downlink); anything
-        else leaves the model not knowing what is flown."""
-        model = self.vehicle.model
+        Whether it was sent; a vehicle not ours leaves the inner-loop model not knowing what
+        is flown."""
         if not self.guided_armed() or not np.all(np.isfinite(values)):
-            if model is not None:
-                model.reset()
-            return
-        if model is not None:
-            if counter == "setpoints":
-                model.command(now + (self.round_trip.estimate_s() or 0.0), values)
-            else:
-                model.reset()
+            if self.vehicle.model is not None:
+                self.vehicle.model.reset()
+            return False
         send(values, int(now * 1000) if math.isfinite(now) else 0)
         self.counts[counter] += 1
         self.commanding = True
+        return True
 
     def _say(self, severity: int, text: str) -> None:
         self.out.status(severity, text[:50])

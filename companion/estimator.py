@@ -31,7 +31,7 @@ import numpy as np
 import pymap3d
 
 from companion.observation import HEAVE_LAGS_S
-from sitl.vehicle import ACC, discretise
+from vsqp_common.inner_loop import ACC, discretise
 
 GRAVITY_M_S2 = 9.80665
 
@@ -257,7 +257,7 @@ class Kinematic:
 class InnerLoopModel:
     """The acceleration the inner loop flies for the acceleration targets sent.
 
-    ``sitl.vehicle``'s model of the ANDI loop (the one the policy trained on), run on a
+    ``vsqp_common.inner_loop``'s model of the ANDI loop (the one the policy trained on), run on a
     grid of vehicle time, each target from the instant it is expected on board. It carries
     a measured acceleration from its sample's instant ``t0`` to another ``t1``:
     ``a(t1) = a_meas(t0) + m(t1) - m(t0)``. The measurement keeps what the model lacks (a
@@ -360,7 +360,6 @@ class VehicleEstimator:
         self.pos = np.zeros(3)
         self.vel = np.zeros(3)
         self.acc = np.zeros(3)
-        self.acc_t_s = -math.inf
         self.attitude: tuple[float, float, float] | None = None
         self.attitude_t_s = -math.inf
         self.acc_from_s = np.full(3, -math.inf)  # per axis, the instant the acceleration reads
@@ -394,7 +393,7 @@ class VehicleEstimator:
         if np.max(np.abs(acc)) > self.MAX_ACCEL_M_S2:
             self.rejected += 1
             return False
-        self.acc_t_s, self.acc = t_s, acc
+        self.acc = acc
         # In hover the horizontal acceleration is gravity over the tilt: it reads the
         # attitude's instant (older or newer than the sample on a jittery link), the
         # vertical the sample's.
@@ -403,7 +402,7 @@ class VehicleEstimator:
         return True
 
     def age_s(self, now_s: float) -> float:
-        return now_s - min(self.pos_t_s, self.acc_t_s)
+        return now_s - min(self.pos_t_s, self.acc_from_s[2])  # the IMU sample's instant
 
     def acceleration(self, t_s: float) -> np.ndarray:
         """The measured acceleration, carried to ``t_s`` by the model where it is trusted."""
@@ -457,8 +456,17 @@ class PadAccelFilter:
         self.meas1[rows] = vel
         self.samples[rows] = 1
 
-    def update(self, vel: np.ndarray, dt_s: float | np.ndarray) -> np.ndarray:
-        """Feed every row its next velocity; the acceleration estimates (a view)."""
+    _STATE = ("vel", "acc", "p00", "p01", "p11", "r", "meas1", "meas2", "dt1", "samples")
+
+    def update(self, vel: np.ndarray, dt_s: float | np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Feed every row its next velocity (with ``rows``, a boolean mask, only those: the
+        others keep their state, as if nothing came); the acceleration estimates (a view)."""
+        if rows is not None and not np.all(rows):
+            kept = {name: getattr(self, name)[~rows].copy() for name in self._STATE}
+            self.update(vel, dt_s)
+            for name, value in kept.items():
+                getattr(self, name)[~rows] = value
+            return self.acc
         dt = np.broadcast_to(np.asarray(dt_s, float), self.samples.shape)
         gap = ~(dt < self.MAX_GAP_S)
         dt_c = dt[:, None]

@@ -142,6 +142,10 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
     rtt = summary.get("round_trip_s") or 0.0
     logged = np.column_stack([g[f"cmd_{a}"] for a in AXES])
     lay = get_layout(policy.layout)
+    # the commands logged before each step, newest first: what the ppo law remembers
+    sent = np.zeros((len(logged), CMD_HISTORY, 3))
+    for j in range(CMD_HISTORY):
+        sent[j + 1 :, j] = logged[: len(logged) - j - 1]
     rows, seen_obs, fix_age, pad_err = [], [], [], []
     i = 0
     for k, (wall, now) in enumerate(zip(g["wall_s"], g["t_s"], strict=True)):
@@ -150,12 +154,8 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
             i += 1
         kin = comp.kinematics(now)
         if kin is not None:
-            sent = np.zeros((1, CMD_HISTORY, 3))
-            for j in range(min(k, CMD_HISTORY)):
-                sent[0, j] = logged[k - 1 - j]
-            elapsed = np.array([DT_S * k])
             rows.append(k)
-            seen_obs.append(build_observation(lay, *kin, sent, elapsed)[0])
+            seen_obs.append(build_observation(lay, *kin, sent[k : k + 1], np.array([DT_S * k]))[0])
             fix_age.append(now - comp.ship.last.t_s)
             pad_err.append(kin.pad_vel_ned_m_s[0, 2] - np.interp(now, tr["t_s"], tr["pad_vel_d"]))
         if comp.vehicle.model is not None:
@@ -165,11 +165,7 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
     idx = np.array(rows)
     t = g["t_s"][idx]
     env_k = env_like_kinematics(tr, t)
-    sent = np.zeros((len(idx), CMD_HISTORY, 3))
-    for j in range(CMD_HISTORY):
-        back = idx - 1 - j
-        sent[back >= 0, j] = logged[back[back >= 0]]
-    env_obs = build_observation(lay, *env_k, sent, DT_S * idx.astype(float))
+    env_obs = build_observation(lay, *env_k, sent[idx], DT_S * idx.astype(float))
     obs = np.array(seen_obs, dtype=np.float32)
     cmd_seen, cmd_env = command_of(policy, obs), command_of(policy, env_obs)
     rms = lambda x: dict(zip(AXES, np.sqrt(np.mean(x**2, axis=0)).round(4).tolist(), strict=True))  # noqa: E731

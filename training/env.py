@@ -473,8 +473,6 @@ class LandingCore:
         pos = self.fix_pos + self.pad_vel_seen * t_acc + 0.5 * acc * t_acc**2 + vel * (age - t_acc)
         return PadState(pos, vel, np.where(age > ShipEstimator.ACCEL_HORIZON_S, 0.0, acc))
 
-    _FILTER_STATE = ("vel", "acc", "p00", "p01", "p11", "r", "meas1", "meas2", "dt1", "samples")
-
     def _beacon_update(self) -> None:
         """One beacon fix per guidance step, estimated as ShipEstimator does; with
         ``beacon_loss``, the lost ones leave the last fix and the filter as they were."""
@@ -483,13 +481,8 @@ class LandingCore:
             self.pad_vel_seen = vel
             self.pad_acc_filter.update(vel, self.cfg.dt_s)
             return
-        f = self.pad_acc_filter
-        lost = np.array([rng.random() for rng in self.rngs]) < self.beacon_p
-        kept = {name: getattr(f, name)[lost].copy() for name in self._FILTER_STATE}
-        f.update(vel, self.fix_age_s + self.cfg.dt_s)
-        for name, value in kept.items():
-            getattr(f, name)[lost] = value
-        got = ~lost
+        got = np.array([rng.random() for rng in self.rngs]) >= self.beacon_p
+        self.pad_acc_filter.update(vel, self.fix_age_s + self.cfg.dt_s, rows=got)
         self.pad_vel_seen = np.where(got[:, None], vel, self.pad_vel_seen)
         self.fix_pos[got] = self.pad.pos_ned_m[got]
         self.fix_age_s = np.where(got, 0.0, self.fix_age_s + self.cfg.dt_s)
