@@ -168,6 +168,9 @@ class Companion:
         self.armed = False
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
         self.disarm_accepted = False  # the autopilot accepted the disarm sent at a contact
+        self.disarm = {"requests": 0, "refusals": 0}  # this contact's disarms sent, and refused
+        self._disarm_sent_s = -math.inf
+        self.confirmed_by: str | None = None  # the autopilot's word on the touchdown (None: estimates only)
         self.contacts_not_held: list[dict[str, float]] = []  # contacts read, then flown clear of
         self.seen: dict[str, float] = {}  # message kind -> vehicle time last seen
         self.counts: dict[str, int] = {"foreign": 0, "rejected": 0, "setpoints": 0, "velocity_setpoints": 0}
@@ -267,8 +270,11 @@ class Companion:
             self.log(f"vehicle: {msg.text}")
         elif mtype == "COMMAND_ACK" and msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             # the disarm sent at a contact: accepted, the autopilot holds the vehicle landed
+            in_touchdown = self.supervisor.phase == Phase.TOUCHDOWN
             accepted = msg.result == mavlink.MAV_RESULT_ACCEPTED
-            self.disarm_accepted = accepted and self.supervisor.phase == Phase.TOUCHDOWN
+            self.disarm_accepted = self.disarm_accepted or (accepted and in_touchdown)
+            if in_touchdown and not accepted and msg.result != mavlink.MAV_RESULT_IN_PROGRESS:
+                self.disarm["refusals"] += 1  # in flight by its land detector, so far
 
     def _note_rejection(self, what: str) -> None:
         """Log a rejected message: the first ten, then every hundredth (counts are in the summary)."""
@@ -359,13 +365,55 @@ class Companion:
         self.last_height_m = height
 
     FALSE_CONTACT_M = 0.25  # this far over the pad after a contact, the autopilot airborne: none
-    CONFIRM_S = 1.0  # vehicle seconds after a contact to wait for the autopilot's word
+    # Vehicle seconds after a contact to wait for the autopilot's word. Land detectors need
+    # about 1 s on the ground (ArduCopter's LAND_DETECTOR_TRIGGER_SEC, PX4's LNDMC_TRIG_TIME),
+    # and refuse a disarm until then; a lost disarm or answer is retried. On a 50 ms link
+    # the commands still in flight at the contact can lift the vehicle off the deck again,
+    # and the detector starts over when it is pressed back down (3 s left 2 of 20 landings
+    # of the fault matrix's 10 % + 50 ms cell unconfirmed).
+    CONFIRM_S = 5.0
+    DISARM_RETRY_S = 0.5  # vehicle seconds between disarms while the autopilot refuses them
+    PRESS_M_S = 0.3  # the descent relative to the deck flown after a contact until confirmed
 
     def _contact_confirmed(self) -> bool:
         """The autopilot says the vehicle is down: its landed state, or disarmed (the
         disarm sent at the contact accepted, which ArduPilot and PX4 refuse in flight, or
         a crash)."""
-        return self.disarm_accepted or not self.armed or self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+        return self.confirmation() is not None
+
+    def confirmation(self) -> str | None:
+        """How the autopilot confirmed the touchdown: ``landed state``, ``disarm accepted``
+        or ``disarmed`` (None: it has not)."""
+        if self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
+            return "landed state"
+        if self.disarm_accepted:
+            return "disarm accepted"
+        return None if self.armed else "disarmed"
+
+    def _press(self, now_s: float) -> None:
+        """After a contact and until the autopilot confirms it: descend onto the deck at
+        PRESS_M_S relative to it, with the pad horizontally (a velocity target, flown on the
+        autopilot's own state), and ask for the disarm again every DISARM_RETRY_S.
+
+        A land detector fires only on a vehicle that wants to go lower and cannot (its
+        thrust at the bottom): a zero target would hover on the deck unconfirmed, and a
+        contact read a few cm early (the beacon's pad is that far off at times) would hover
+        over a heaving deck until it rose into the vehicle. Pressed, the first lands and the
+        second touches down at the press's speed."""
+        pad = self.ship.state(now_s) or self.ship.last
+        target = np.zeros(3)
+        if pad is not None:
+            target[:2] = np.clip(pad.vel_ned_m_s[:2], -self.HOLD_MAX_SPEED_M_S, self.HOLD_MAX_SPEED_M_S)
+            target[2] = float(pad.vel_ned_m_s[2])
+        target[2] = float(np.clip(target[2], -self.HOLD_MAX_CLIMB_M_S, self.HOLD_MAX_CLIMB_M_S)) + self.PRESS_M_S
+        self._send_velocity(target, now_s)
+        if now_s - self._disarm_sent_s >= self.DISARM_RETRY_S - 1e-9:
+            self._request_disarm(now_s)
+
+    def _request_disarm(self, now_s: float) -> None:
+        self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+        self.disarm["requests"] += 1
+        self._disarm_sent_s = now_s
 
     def _height_if_clear(self, now_s: float) -> float | None:
         """The vehicle's height over the pad if a contact read from the estimates did not
@@ -498,15 +546,24 @@ class Companion:
             self._climb_out_tick(now)
             return
         if phase == Phase.TOUCHDOWN:
+            confirmed = self._contact_confirmed()
+            if not confirmed:
+                self._press(now)
             if self.touchdown is not None and now < self.supervisor.phase_since_s + self.SETTLE_S:
                 return  # samples of the vehicle on the deck still coming: they give the impact
-            if not self._contact_confirmed():
+            if not confirmed:
                 clear = self._height_if_clear(now)
                 if clear is not None:
                     self._resume_landing(now, clear)
                     return
                 if now < self.supervisor.phase_since_s + self.CONFIRM_S:
                     return  # the autopilot has not said landed yet, nor has the vehicle flown clear
+                refused = self.disarm["refusals"]
+                self._say(
+                    mavlink.MAV_SEVERITY_WARNING,
+                    f"Companion: touchdown unconfirmed, {refused} disarm{'s' if refused != 1 else ''} refused",
+                )
+            self.confirmed_by = self.confirmation()
             self._judge_impact()
             td = self.touchdown
             self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: impact {td.v_rel_z:.2f} m/s ({td.impact_from})")
@@ -692,8 +749,9 @@ class Companion:
         td = self.touchdown
         self._send(np.zeros(3), now)  # an acceleration target persists: cancel it first
         self.disarm_accepted = False
+        self.disarm = {"requests": 0, "refusals": 0}
         self.supervisor.enter(Phase.TOUCHDOWN, now)
-        self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+        self._request_disarm(now)
         self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: touchdown, d_xy {td.d_xy:.2f} m")
         self.commanding = False
 
@@ -821,6 +879,10 @@ class Companion:
         # touchdowns read from the estimates that the vehicle then flew clear of: none, or a
         # contact it left again (the outcome above is the last contact's)
         out["contacts_not_held"] = [dict(c) for c in self.contacts_not_held]
+        # the autopilot's word on the touchdown: landed state, disarm accepted, disarmed, or
+        # None (the estimates' touchdown stood unconfirmed after CONFIRM_S); its disarms
+        out["touchdown_confirmed_by"] = self.confirmed_by if td is not None else None
+        out["disarm"] = dict(self.disarm)
         out["guidance"] = self.cfg.guidance
         out["policy"] = policy
         out["safety_events"] = dict(self.supervisor.events)

@@ -7,7 +7,7 @@ gates      waiting for the start-up gates (vehicle, beacon, streams, origin)
 takeoff    (``--takeoff``) GUIDED, arm, climb to the approach height above the pad
 approach   holding over the pad at the approach height until settled
 landing    the guidance law flies the descent
-touchdown  contact detected; setpoints stop, disarm requested
+touchdown  contact detected; pressed onto the deck, the disarm asked for until confirmed
 climb-out  an abort near the deck: climbing clear of it before the hand-back
 done       summary written
 aborted    the supervisor gave up: climb away and hand back to the autopilot

@@ -25,7 +25,9 @@ RTL        return over home at the current height, then LAND.
 =========  ==================================================================================
 
 Arming (MAV_CMD_COMPONENT_ARM_DISARM) runs pre-arm checks (mode armable, not already
-armed, vehicle settled); disarm in flight needs the force magic 21196. Touchdown is
+armed, vehicle settled); disarm in flight needs the force magic 21196, and "in flight"
+lasts until the land detector has seen the vehicle on the deck for SIM_LAND_DET (1 s, as
+ArduCopter's and PX4's detectors; the landed state says in-air until then). Touchdown is
 physical contact (height above the pad <= 0) over the deck: a STATUSTEXT gives the impact
 velocity relative to the deck and the offset from the pad centre; an impact above
 SIM_DMG_SPD is a crash (the vehicle is disarmed). On the deck the vehicle moves with it
@@ -98,6 +100,10 @@ class Params:
             "SIM_BCN_MUTE": 0.0,  # s: setting it silences the ship beacon for that long (fault test)
             "SIM_MDL_GAIN": 1.0,  # vehicle-model fault: the ANDI loop delivers this times the command
             "SIM_MDL_LAG": 0.0,  # s: vehicle-model fault: extra transport delay of the command
+            # s on the deck before the land detector says landed (ArduCopter's
+            # LAND_DETECTOR_TRIGGER_SEC and PX4's LNDMC_TRIG_TIME are 1 s): until then the
+            # landed state is in-air and a disarm is refused, as on a real autopilot
+            "SIM_LAND_DET": 1.0,
         }
     )
     limits: dict[str, tuple[float, float]] = field(
@@ -118,6 +124,7 @@ class Params:
             "SIM_BCN_MUTE": (0.0, 3600.0),
             "SIM_MDL_GAIN": (0.5, 2.0),
             "SIM_MDL_LAG": (0.0, 0.5),
+            "SIM_LAND_DET": (0.0, 10.0),
         }
     )
     read_only: frozenset[str] = frozenset({"SIM_SPEEDUP"})
@@ -241,8 +248,15 @@ class Autopilot:
         return MODES[self.mode]
 
     @property
+    def land_detected(self) -> bool:
+        """On the deck for SIM_LAND_DET (a vehicle that started there: at once)."""
+        if not self.on_deck:
+            return False
+        return self.landed_since_s is None or self.t_s - self.landed_since_s >= self.params["SIM_LAND_DET"] - 1e-9
+
+    @property
     def landed_state(self) -> int:
-        if self.on_deck:
+        if self.land_detected:
             return mavlink.MAV_LANDED_STATE_ON_GROUND
         if self.mode == "LAND":
             return mavlink.MAV_LANDED_STATE_LANDING
@@ -302,7 +316,7 @@ class Autopilot:
             return mavlink.MAV_RESULT_ACCEPTED
         if not self.armed:
             return mavlink.MAV_RESULT_ACCEPTED
-        if not self.on_deck and not force:
+        if not self.land_detected and not force:
             self.event(mavlink.MAV_SEVERITY_CRITICAL, "Disarm: vehicle in flight")
             return mavlink.MAV_RESULT_FAILED
         self._disarm("Disarming motors")
@@ -464,13 +478,18 @@ class Autopilot:
         over_deck = abs(rel[0]) <= half and abs(rel[1]) <= half
         height = -rel[2]
         if not self.clear_of_deck:
+            # Climbing away from the deck it lifted off (wanting to rise faster than the
+            # deck does), a vehicle the deck catches is carried up: no touchdown. One that
+            # wants to go no faster up than the deck, sits on it: a touchdown.
+            climbing = self.accel_des_ned_m_s2[2] < float(self.pad.acc_ned_m_s2[0, 2])
             if height > self.CLEARANCE_M or not over_deck:
                 self.clear_of_deck = True
-            elif height <= 0.0:  # still on the rising deck: carried up, no touchdown
+            elif height <= 0.0 and climbing:
                 state = self.vehicle.state
                 state[POS, 0, 2] = pad_p[2]
                 state[VEL, 0, 2] = min(state[VEL, 0, 2], pad_v[2])
-            return
+            if self.clear_of_deck or height > 0.0 or climbing:
+                return
         if over_deck and height <= 0.0:
             impact = float(self.vel_ned_m_s[2] - pad_v[2])
             offset = math.hypot(rel[0], rel[1])

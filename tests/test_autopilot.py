@@ -28,6 +28,59 @@ def test_land_mode_descends_at_land_speed_and_disarms_on_the_deck():
     assert any("Touchdown" in t or "Crash" in t for _, t in ap.events)
 
 
+def test_the_land_detector_refuses_a_disarm_for_its_first_second_on_the_deck():
+    """As ArduCopter's and PX4's: on the deck, the landed state stays in-air and a disarm is
+    refused until SIM_LAND_DET has passed; then on-ground, and the disarm is accepted."""
+    ap = autopilot(ship="seastate:2")
+    pad = ap.pad
+    near = pad.pos_ned_m[:1] + [0.0, 0.0, -0.02]  # 2 cm over the pad, closing at 0.2 m/s
+    ap.vehicle.set_state(np.array([0]), near, pad.vel_ned_m_s[:1] + [0.0, 0.0, 0.2], pad.acc_ned_m_s2[:1])
+    ap.clear_of_deck = True
+    while ap.touchdown is None:
+        ap.step(0.01)
+        assert ap.t_s < 1.0
+    assert ap.on_deck and not ap.touchdown.crashed and ap.armed
+    contact_s = ap.touchdown.time_s
+    assert ap.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
+    assert ap.arm(False) == mavlink.MAV_RESULT_FAILED and ap.armed
+    while ap.t_s < contact_s + ap.params["SIM_LAND_DET"] - 0.05:
+        ap.step(0.01)
+    assert ap.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR and ap.arm(False) == mavlink.MAV_RESULT_FAILED
+    ap.step(0.1)
+    assert ap.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+    assert ap.arm(False) == OK and not ap.armed
+
+
+def test_a_vehicle_pressed_back_onto_the_deck_after_a_lift_off_touches_down_again():
+    """Lifted off by an upward acceleration target and then flown back down (the companion
+    presses onto the deck until the autopilot confirms): inside the clearance it is not
+    carried as a climbing vehicle is, it touches down, and the land detector can fire."""
+    ap = autopilot(ship="seastate:2")
+    pad = ap.pad
+    near, closing = pad.pos_ned_m[:1] + [0.0, 0.0, -0.02], pad.vel_ned_m_s[:1] + [0.0, 0.0, 0.2]
+    ap.vehicle.set_state(np.array([0]), near, closing, pad.acc_ned_m_s2[:1])
+    while ap.touchdown is None:
+        ap.step(0.01)
+    up = ACCEL_ONLY_MASK
+    assert ap.set_position_target(up, mavlink.MAV_FRAME_LOCAL_NED, (0, 0, 0), (0, 0, 0), (0, 0, -1.0))
+    assert not ap.on_deck  # lifted off
+    ap.step(0.05)
+    vel_only = 0x0FFF & ~(
+        mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
+        | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
+        | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+    )
+    for _ in range(100):  # the deck falls away at first: about 2.5 s back down to it
+        vz = float(ap.pad.vel_ned_m_s[0, 2]) + 0.3
+        ap.set_position_target(vel_only, mavlink.MAV_FRAME_LOCAL_NED, (0, 0, 0), (0, 0, vz), (0, 0, 0))
+        ap.step(0.05)
+        if ap.on_deck:
+            break
+    assert ap.on_deck and len(ap.touchdowns) == 2
+    ap.step(ap.params["SIM_LAND_DET"])
+    assert ap.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+
+
 def test_hard_impact_is_a_crash():
     ap = autopilot(ship="seastate:2")
     ap.set_position_target(ACCEL_ONLY_MASK, mavlink.MAV_FRAME_LOCAL_NED, (0, 0, 0), (0, 0, 0), (0, 0, 2.5))

@@ -362,7 +362,7 @@ def test_touchdown_ends_with_summary_and_disarm():
     world.start()
     world.run(3.0)
     assert comp.supervisor.phase == Phase.LANDING
-    for _ in range(120):  # descend onto the pad at 0.3 m/s, and stop on it
+    for _ in range(200):  # descend onto the pad at 0.3 m/s, and stop on it
         world.veh[1] = np.array([0.0, 0.0, 0.3 if world.veh[0][2] < 0 else 0.0])
         world.veh[0] = np.minimum(world.veh[0] + world.veh[1] * 0.05, [np.inf, np.inf, 0.0])
         world.step()
@@ -373,6 +373,12 @@ def test_touchdown_ends_with_summary_and_disarm():
     assert s["at_touchdown"]["impact_from"] == "velocity jump"
     assert any(c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and p[0] == 0 for c, p in out.commands)
     assert np.allclose(out.setpoints[-1][1], 0.0)  # the persistent acceleration target cancelled
+    # this autopilot never answers: pressed onto the deck, the disarm asked for every
+    # DISARM_RETRY_S, and after CONFIRM_S the estimates' touchdown stands, unconfirmed
+    assert s["touchdown_confirmed_by"] is None and s["disarm"]["refusals"] == 0
+    assert s["disarm"]["requests"] == pytest.approx(Companion.CONFIRM_S / Companion.DISARM_RETRY_S, abs=1)
+    assert out.velocities and np.allclose(out.velocities[-1][1], [0.0, 0.0, Companion.PRESS_M_S])
+    assert any("unconfirmed" in t for t in out.texts)
 
 
 def test_a_contact_that_does_not_hold_resumes_the_landing():
@@ -443,18 +449,66 @@ def test_an_accepted_disarm_confirms_a_contact():
         assert comp.summary()["safety_events"]["false_contact"] == (0 if ends else 1)
 
 
-def test_an_unconfirmed_contact_that_stays_down_is_judged_after_a_second():
-    """No word from the autopilot (one whose land detector is slow) and the vehicle stays on
-    the pad: after CONFIRM_S the estimate's touchdown stands."""
+def on_the_pad_answering_disarms(accept_from: int | None, seconds: float):
+    """A contact, the vehicle then still on the pad, and an autopilot whose land detector
+    refuses the disarms (MAV_RESULT_FAILED, as ArduPilot and PX4 in flight) before the
+    ``accept_from``-th (1-based; None: refuses them all), which it accepts."""
     comp, out = make(approach_height_m=1.0)
     world = World(comp, veh_pos=(0.0, 0.0, -1.0))
     world.start()
     world.run(3.0)
     world.veh[0], world.veh[1] = np.array([0.0, 0.0, 0.0]), np.zeros(3)
-    world.run(0.5)
-    assert comp.outcome is None and comp.supervisor.phase == Phase.TOUCHDOWN
-    world.run(1.0)
-    assert comp.outcome == "landed"
+    answered = 0
+    end = world.t + seconds
+    while world.t < end and comp.outcome is None:
+        world.step()
+        disarms = [c for c, p in out.commands if c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and p[0] == 0]
+        for n in range(answered + 1, len(disarms) + 1):
+            accepted = accept_from is not None and n >= accept_from
+            result = mavlink.MAV_RESULT_ACCEPTED if accepted else mavlink.MAV_RESULT_FAILED
+            world.feed(Msg("COMMAND_ACK", command=mavlink.MAV_CMD_COMPONENT_ARM_DISARM, result=result))
+            if accepted:
+                world.armed = False
+        answered = len(disarms)
+    return comp, out, world
+
+
+def test_disarms_refused_by_the_land_detector_are_retried_until_accepted():
+    """Refused for the land detector's first second (not evidence of flight: every real
+    autopilot does that on the ground), the disarm is asked for again every DISARM_RETRY_S
+    while the vehicle is pressed onto the deck; the third is accepted and confirms it."""
+    comp, out, world = on_the_pad_answering_disarms(accept_from=3, seconds=Companion.CONFIRM_S + 1.0)
+    s = comp.summary()
+    assert s["outcome"] == "landed" and s["touchdown_confirmed_by"] == "disarm accepted"
+    assert s["disarm"] == {"requests": 3, "refusals": 2}
+    assert s["safety_events"]["false_contact"] == 0
+    presses = [v for _, v in out.velocities]
+    assert presses and all(v[2] == pytest.approx(Companion.PRESS_M_S) for v in presses)  # the deck is still
+
+
+def test_an_unconfirmed_contact_that_stays_down_stands_after_confirm_s():
+    """No word from the autopilot, or only refusals: the vehicle pressed onto the pad stays
+    there, so after CONFIRM_S the estimates' touchdown stands, reported unconfirmed with the
+    refusals counted (a refusal alone does not make the contact false); before, it waits."""
+    for answers in (False, True):
+        if answers:
+            comp, out, world = on_the_pad_answering_disarms(None, Companion.CONFIRM_S - 0.3)
+        else:
+            comp, out = make(approach_height_m=1.0)
+            world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+            world.start()
+            world.run(3.0)
+            world.veh[0], world.veh[1] = np.array([0.0, 0.0, 0.0]), np.zeros(3)
+            world.run(Companion.CONFIRM_S - 0.3)
+        assert comp.outcome is None and comp.supervisor.phase == Phase.TOUCHDOWN
+        world.run(0.6)  # no answers to the disarms sent now: they changed nothing above
+        s = comp.summary()
+        assert s["outcome"] == "landed" and s["touchdown_confirmed_by"] is None
+        assert s["safety_events"]["false_contact"] == 0
+        sent = s["disarm"]["requests"]
+        assert sent >= Companion.CONFIRM_S / Companion.DISARM_RETRY_S
+        assert s["disarm"]["refusals"] == (sent - 1 if answers else 0)
+        assert any("unconfirmed" in t for t in out.texts)
 
 
 def test_vehicle_clock_ignores_arrival_jitter_and_measures_the_rate():

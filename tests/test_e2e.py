@@ -136,6 +136,9 @@ def test_landing_on_the_paper_ship(flight, guidance, tmp_path):
         assert sum(b["share"] for b in r["pad_velocity_by_fix_age"]) == pytest.approx(1.0, abs=1e-3)
     assert s["outcome"] in ("landed", "crashed"), (s, out)
     assert rc == (0 if s["outcome"] == "landed" else 1)
+    # the SITL's land detector refuses a disarm for its first second on the deck, as
+    # ArduPilot's and PX4's do: the companion pressed on, asked again and had its word
+    assert s["touchdown_confirmed_by"] in ("landed state", "disarm accepted", "disarmed"), s
     sitl_impact = impact_from_sitl(f)  # the autopilot's own contact report agrees with the companion's
     if sitl_impact is not None:
         assert abs(sitl_impact - s["v_rel_z"]) < 0.35

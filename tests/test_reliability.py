@@ -109,6 +109,9 @@ def test_reduced_fault_matrix(tmp_path):
     assert len(rows) == 6 and {r["cell"] for r in rows} == set(fault_matrix.REDUCED)
     assert all(r["companion_rc"] in (0, 1) for r in rows)  # a result each time, never a crash
     assert sum(r["blind"] for r in rows) == 0 and sum(r["nonfinite_setpoints"] for r in rows) == 0
+    # each touchdown the companion reported, the autopilot confirmed (its land detector's
+    # refusals waited out), on the lossy link too
+    assert all(r["confirmed_by"] for r in rows if r["companion_outcome"] in ("landed", "crashed")), rows
     for r in rows:
         if r["cell"] == "loss 10% latency 50 ms":
             assert 0.05 < r["relay"]["down_vehicle"]["dropped_loss"] / r["relay"]["down_vehicle"]["packets"] < 0.15

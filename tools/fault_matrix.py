@@ -190,6 +190,9 @@ def run_landing(
         "blind": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED" and _blind(summary)),
         "unsafe_in_hold": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED" and _in_hold(summary)),
         "aborted": summary.get("outcome") == "aborted",
+        # the autopilot's word on the companion's touchdown (None: unconfirmed, or no touchdown)
+        "confirmed_by": summary.get("touchdown_confirmed_by"),
+        "disarm_refusals": summary.get("disarm", {}).get("refusals", 0),
         "holds": summary.get("safety_events", {}).get("hold", 0),
         "nonfinite_setpoints": truth.get("counters", {}).get("nonfinite_setpoints", 0),
         "round_trip_s": summary.get("round_trip_s"),  # TIMESYNC, vehicle seconds: the loop's own delay
