@@ -8,7 +8,11 @@ with a list. No sockets, no sleeping, no wall clock inside.
 The loop at each tick, in vehicle time: estimate vehicle and pad, ask the supervisor,
 then per phase either command a hold, the approach, the guidance law's acceleration, or
 nothing. Acceleration-only SET_POSITION_TARGET_LOCAL_NED (type mask built from named
-bits) go out only while the vehicle is GUIDED and armed.
+bits) go out only while the vehicle is in the companion's mode and armed: ArduPilot
+Copter's GUIDED or PX4's OFFBOARD (``companion.flavour``, told by the vehicle's
+HEARTBEAT). PX4 engages OFFBOARD only on a live setpoint stream, so there, once the
+gates pass, the companion streams a zero-velocity hold (which PX4 ignores outside
+OFFBOARD) until the pilot switches.
 """
 
 from __future__ import annotations
@@ -30,15 +34,14 @@ from companion.estimator import (
     VehicleClock,
     VehicleEstimator,
 )
+from companion.flavour import ARDUPILOT, COPTER_MODES, Flavour, flavour_of
 from companion.guidance import GuidanceLaw, HoverHold, Kinematics
 from companion.observation import ACCEL_LIMIT_NED_M_S2
 from companion.supervisor import Limits, Phase, Supervisor, Verdict
 from vsqp_common.trace import STATE_FIELDS
 
 mavlink = mavutil.mavlink
-COPTER_MODES = {name: number for number, name in mavutil.mode_mapping_acm.items()}
 GUIDED = COPTER_MODES["GUIDED"]  # ArduPilot Copter's custom mode number, from pymavlink's table
-GUID_TIMEOUT = "GUID_TIMEOUT"  # ArduPilot Copter: seconds a guided velocity/acceleration target lasts
 # Streams the companion needs and the rates it asks for (Hz).
 STREAMS_HZ = {
     "LOCAL_POSITION_NED": 20.0,
@@ -56,8 +59,11 @@ class Outbox(Protocol):
     def param_set(self, name: str, value: float) -> None: ...
     def timesync(self, ts1: int) -> None: ...
     def command(self, command: int, *params: float) -> None: ...
-    def set_mode(self, custom_mode: int) -> None: ...
+    def set_mode(self, base_mode: float, custom_mode: float, custom_sub_mode: float = 0.0) -> None: ...
     def status(self, severity: int, text: str) -> None: ...
+
+
+HANDBACK_MODES = ("LOITER", "BRAKE", "POSHOLD", "ALT_HOLD", "RTL", "LAND")  # Copter's names; PX4 has each
 
 
 @dataclass(frozen=True)
@@ -70,12 +76,17 @@ class CompanionConfig:
     approach_height_m: float = 10.0
     approach_settle_s: float = 2.0
     handback_mode: str = "LOITER"
+    engage: bool = False
+    """Once the gates pass, ask the autopilot for the companion's mode (GUIDED; PX4:
+    OFFBOARD, after a second of setpoint stream) instead of waiting for the pilot to
+    switch. Off by default: the pilot hands the vehicle over."""
     gate_timeout_s: float = 30.0
     guid_timeout_s: float | None = 0.3
-    """Set the autopilot's GUID_TIMEOUT to this at start-up (None: leave it). An
-    acceleration target persists until it times out (3 s by default), so a lost uplink
-    would keep the last command going; at 0.3 s (three setpoints at 10 Hz) the autopilot
-    brakes and holds instead. ArduPilot Copter's parameter; a PX4 user sets COM_OF_LOSS_T."""
+    """Set the autopilot's GUID_TIMEOUT (Copter) or COM_OF_LOSS_T (PX4) to this at
+    start-up (None: leave it). An acceleration target persists until it times out (3 s by
+    default on Copter, 1 s on PX4), so a lost uplink would keep the last command going; at
+    0.3 s (three setpoints at 10 Hz) Copter brakes and holds, and PX4 takes its
+    offboard-loss failsafe."""
     latency_lead: float = 0.0
     """Fly the guidance law on the state predicted this fraction of the link's round trip
     (TIMESYNC, summary ``round_trip_s``) ahead; 0 turns it off. The vehicle clock is
@@ -98,6 +109,8 @@ class CompanionConfig:
     limits: Limits = field(default_factory=Limits)
 
     def __post_init__(self) -> None:
+        if self.handback_mode not in HANDBACK_MODES:
+            raise ValueError(f"handback_mode must be one of {', '.join(HANDBACK_MODES)}, got {self.handback_mode!r}")
         if not 0.0 <= self.latency_lead <= 1.0:
             raise ValueError(f"latency_lead must be a fraction of the round trip in [0, 1], got {self.latency_lead}")
         if not 0.0 <= self.max_lead_s <= 1.0:
@@ -165,6 +178,11 @@ class Companion:
         self.supervisor = Supervisor(cfg.limits, cfg.approach_height_m)
         self.hold_law = HoverHold(1)  # the approach: holds the point over the pad
         self.mode: int | None = None
+        self.flavour: Flavour = ARDUPILOT  # the autopilot's dialect, from its HEARTBEAT
+        self.priming_since_mono: float | None = None  # PX4: streaming a hold until OFFBOARD is engaged
+        self.priming_since_s = math.inf
+        self.prime_announced = False
+        self._engage_sent_s = -math.inf
         self.armed = False
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
         self.disarm_accepted = False  # the autopilot accepted the disarm sent at a contact
@@ -173,7 +191,13 @@ class Companion:
         self.confirmed_by: str | None = None  # the autopilot's word on the touchdown (None: estimates only)
         self.contacts_not_held: list[dict[str, float]] = []  # contacts read, then flown clear of
         self.seen: dict[str, float] = {}  # message kind -> vehicle time last seen
-        self.counts: dict[str, int] = {"foreign": 0, "rejected": 0, "setpoints": 0, "velocity_setpoints": 0}
+        self.counts: dict[str, int] = {
+            "foreign": 0,
+            "rejected": 0,
+            "setpoints": 0,
+            "velocity_setpoints": 0,
+            "prime_setpoints": 0,  # PX4: the hold streamed before OFFBOARD was engaged
+        }
         self.speedup_known = False
         self.guid_timeout_confirmed: float | None = None  # the autopilot's echo of our GUID_TIMEOUT
         self._guid_timeout_sent_mono = -math.inf
@@ -225,6 +249,11 @@ class Companion:
                 return  # another companion or a camera on the same system
             self.mode = msg.custom_mode
             self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            flavour = flavour_of(msg.autopilot)
+            if flavour != self.flavour:
+                self.flavour = flavour
+                self.supervisor.ours = flavour.ours
+                self.log(f"companion: a {flavour.name} autopilot, flown in {flavour.ours}")
             self.seen["heartbeat"] = now if math.isfinite(now) else 0.0
         elif mtype == "LOCAL_POSITION_NED":
             if self.vehicle.on_local_position(
@@ -259,10 +288,14 @@ class Companion:
             if math.isfinite(msg.param_value) and 0.1 <= msg.param_value <= 1000:
                 self.clock.speedup = float(msg.param_value)
                 self.speedup_known = True
-        elif mtype == "PARAM_VALUE" and msg.param_id == GUID_TIMEOUT and self.cfg.guid_timeout_s is not None:
+        elif (
+            mtype == "PARAM_VALUE"
+            and msg.param_id == self.flavour.timeout_param
+            and self.cfg.guid_timeout_s is not None
+        ):
             if math.isfinite(msg.param_value) and abs(msg.param_value - self.cfg.guid_timeout_s) < 1e-3:
                 if self.guid_timeout_confirmed is None:
-                    self.log(f"companion: autopilot {GUID_TIMEOUT} = {msg.param_value:.2f} s")
+                    self.log(f"companion: autopilot {msg.param_id} = {msg.param_value:.2f} s")
                 self.guid_timeout_confirmed = float(msg.param_value)
         elif mtype == "TIMESYNC" and msg.tc1 != 0:  # the autopilot's echo of one of our requests
             self.round_trip.on_reply(msg.ts1, mono_s, self.clock.rate)
@@ -366,11 +399,11 @@ class Companion:
 
     FALSE_CONTACT_M = 0.25  # this far over the pad after a contact, the autopilot airborne: none
     # Vehicle seconds after a contact to wait for the autopilot's word. Land detectors need
-    # about 1 s on the ground (ArduCopter's LAND_DETECTOR_TRIGGER_SEC, PX4's LNDMC_TRIG_TIME),
-    # and refuse a disarm until then; a lost disarm or answer is retried. On a 50 ms link
-    # the commands still in flight at the contact can lift the vehicle off the deck again,
-    # and the detector starts over when it is pressed back down (3 s left 2 of 20 landings
-    # of the fault matrix's 10 % + 50 ms cell unconfirmed).
+    # about 1 s on the ground at low thrust (ArduCopter's LAND_DETECTOR_TRIGGER_SEC; PX4's
+    # ground contact, maybe-landed, landed), and refuse a disarm until then; a lost disarm
+    # or answer is retried. On a 50 ms link the commands still in flight at the contact can
+    # lift the vehicle off the deck again, and the detector starts over when it is pressed
+    # back down (3 s left 2 of 20 landings of the fault matrix's 10 % + 50 ms cell unconfirmed).
     CONFIRM_S = 5.0
     DISARM_RETRY_S = 0.5  # vehicle seconds between disarms while the autopilot refuses them
     PRESS_M_S = 0.3  # the descent relative to the deck flown after a contact until confirmed
@@ -490,7 +523,7 @@ class Companion:
         return Touchdown(s["t"], abs(s["vel_d"]), _rel_speed(s), s["d_xy"], s["t"] - start, *ages)
 
     def guided_armed(self) -> bool:
-        return self.mode == GUIDED and self.armed
+        return self.flavour.is_ours(self.mode) and self.armed
 
     # --- gates ----------------------------------------------------------------------
 
@@ -534,6 +567,9 @@ class Companion:
             self._timesync_sent_mono = mono_s
             self.out.timesync(self.round_trip.request(mono_s))
         if phase == Phase.GATES:
+            if self.priming_since_mono is not None:
+                self._prime(now, mono_s)
+                return
             if self.gates_since_mono is None:
                 self.gates_since_mono = mono_s
             missing = self.missing_gates(now) if math.isfinite(now) else list(self.GATES)
@@ -672,11 +708,12 @@ class Companion:
         return min(max(self.cfg.latency_lead * rtt, 0.0), self.cfg.max_lead_s)
 
     GUID_TIMEOUT_RETRY_S = 1.0  # wall seconds between PARAM_SETs until the autopilot echoes it
-    GUID_TIMEOUT_TRIES = 5  # then give up: an autopilot without it (PX4: COM_OF_LOSS_T) never echoes
+    GUID_TIMEOUT_TRIES = 5  # then give up: an autopilot without it never echoes
 
     def _configure_autopilot(self, mono_s: float) -> None:
-        """Set GUID_TIMEOUT until the autopilot's PARAM_VALUE confirms it. Not a gate: an
-        autopilot without the parameter (PX4) is still flown, with a warning."""
+        """Set GUID_TIMEOUT (Copter) or COM_OF_LOSS_T (PX4) until the autopilot's
+        PARAM_VALUE confirms it. Not a gate: an autopilot without it is still flown, with a
+        warning."""
         want = self.cfg.guid_timeout_s
         if want is None or self.guid_timeout_confirmed is not None or "heartbeat" not in self.seen:
             return
@@ -685,28 +722,70 @@ class Companion:
         if self._guid_timeout_tries >= self.GUID_TIMEOUT_TRIES:
             if self._guid_timeout_tries == self.GUID_TIMEOUT_TRIES:
                 self._guid_timeout_tries += 1  # warn once
-                self._say(mavlink.MAV_SEVERITY_WARNING, f"Companion: {GUID_TIMEOUT} not confirmed")
+                self._say(mavlink.MAV_SEVERITY_WARNING, f"Companion: {self.flavour.timeout_param} not confirmed")
             return
         self._guid_timeout_sent_mono = mono_s
         self._guid_timeout_tries += 1
-        self.out.param_set(GUID_TIMEOUT, want)
+        self.out.param_set(self.flavour.timeout_param, want)
 
     def _gates_passed(self, now: float) -> None:
         self._say(mavlink.MAV_SEVERITY_INFO, "Companion: gates passed")
+        ours = self.flavour.ours
         if self.cfg.takeoff:
+            if self.flavour.stream_before_ours:
+                self._finish("aborted", f"--takeoff is Copter's GUIDED takeoff: on PX4 take off, then switch to {ours}")
+                return
             self.supervisor.enter(Phase.TAKEOFF, now)
-            self.out.set_mode(GUIDED)
+            self.out.set_mode(*self.flavour.mode_command(ours))
             self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
             self._takeoff_sent = False
         else:
             if not self.guided_armed():
-                self._finish("aborted", "vehicle is not GUIDED and armed (use --takeoff from the deck)")
+                if self.armed and (self.flavour.stream_before_ours or self.cfg.engage):
+                    self.priming_since_mono, self.priming_since_s = self._mono, now
+                    self._prime(now, self._mono)
+                    return  # still in the gates: _prime waits (and streams, on PX4) until it is ours
+                self._finish("aborted", f"vehicle is not {ours} and armed (use --takeoff from the deck)")
                 return
             self.supervisor.enter(Phase.APPROACH, now)
 
+    PRIME_S = 1.0  # vehicle seconds of stream before the call to switch (PX4 wants 1 s of it)
+    ENGAGE_RETRY_S = 1.0  # vehicle seconds between requests for the mode (``engage``)
+
+    def _prime(self, now: float, mono_s: float) -> None:
+        """Armed, gates passed, not yet in our mode: wait for it for at most
+        ``gate_timeout_s``. On PX4 a zero-velocity target every tick meanwhile (PX4 engages
+        OFFBOARD only on a stream of more than 2 Hz that has run for a second, and ignores
+        it in any other mode: the one target sent while the vehicle is not ours). The pilot
+        switches, or with ``engage`` the companion asks (after PRIME_S of stream on PX4)."""
+        ours = self.flavour.ours
+        if self.guided_armed():
+            self.priming_since_mono = None
+            self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: {ours}, approaching")
+            self.supervisor.enter(Phase.APPROACH, now)
+            return
+        if not self.armed:
+            self._finish("aborted", f"vehicle disarmed while waiting for {ours}")
+            return
+        if mono_s - self.priming_since_mono > self.cfg.gate_timeout_s:
+            self._finish("aborted", f"vehicle not switched to {ours} in {self.cfg.gate_timeout_s:.0f} s")
+            return
+        if not math.isfinite(now):
+            return
+        if self.flavour.stream_before_ours:
+            self.out.velocity(np.zeros(3), int(now * 1000))
+            self.counts["prime_setpoints"] += 1
+        ready = not self.flavour.stream_before_ours or now - self.priming_since_s >= self.PRIME_S
+        if ready and not self.prime_announced:
+            self.prime_announced = True  # PX4 engages OFFBOARD on a stream a second old
+            self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: {'engaging' if self.cfg.engage else 'switch to'} {ours}")
+        if ready and self.cfg.engage and now - self._engage_sent_s >= self.ENGAGE_RETRY_S:
+            self._engage_sent_s = now
+            self.out.set_mode(*self.flavour.mode_command(ours))
+
     def _takeoff_tick(self, now: float, k: Kinematics) -> None:
         if not self.guided_armed():
-            self.out.set_mode(GUIDED)
+            self.out.set_mode(*self.flavour.mode_command(self.flavour.ours))
             self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
             return
         if not getattr(self, "_takeoff_sent", False):
@@ -778,7 +857,7 @@ class Companion:
     def _hand_back(self, now: float, reason: str) -> None:
         if self.guided_armed():
             self._send(np.array([0.0, 0.0, -1.0]), now)  # climb away from the deck
-        self.out.set_mode(COPTER_MODES[self.cfg.handback_mode])
+        self.out.set_mode(*self.flavour.mode_command(self.flavour.local_name(self.cfg.handback_mode)))
         self._finish("aborted", reason)
 
     def _height_over_last_fix(self) -> float:
@@ -802,7 +881,7 @@ class Companion:
                     f"{self.abort_reason}; the deck struck the vehicle during the climb-out ({struck.v_rel_z:.2f} m/s)",
                 )
                 return
-            left = "was disarmed" if not self.armed else "left GUIDED"
+            left = "was disarmed" if not self.armed else f"left {self.flavour.ours}"
             self._finish("aborted", f"{self.abort_reason}; vehicle {left} during the climb-out")
             return
         height = self._height_over_last_fix()
@@ -844,7 +923,7 @@ class Companion:
         self._emit(self.out.velocity, "velocity_setpoints", np.asarray(vel, float), now)
 
     def _emit(self, send, counter: str, values: np.ndarray, now: float) -> bool:
-        """Send a target while the vehicle is ours (GUIDED, armed); never a non-finite one.
+        """Send a target while the vehicle is ours (GUIDED or OFFBOARD, armed); never a non-finite one.
         Whether it was sent; a vehicle not ours leaves the inner-loop model not knowing what
         is flown."""
         if not self.guided_armed() or not np.all(np.isfinite(values)):
@@ -886,7 +965,8 @@ class Companion:
         out["guidance"] = self.cfg.guidance
         out["policy"] = policy
         out["safety_events"] = dict(self.supervisor.events)
-        out["guid_timeout_s"] = self.guid_timeout_confirmed  # None: not set, or not confirmed
+        out["autopilot"] = self.flavour.name  # ardupilot (GUIDED) or px4 (OFFBOARD), from its HEARTBEAT
+        out["guid_timeout_s"] = self.guid_timeout_confirmed  # GUID_TIMEOUT or COM_OF_LOSS_T; None: not confirmed
         out["round_trip_s"] = self.round_trip.estimate_s()  # TIMESYNC, vehicle seconds (None: no echo)
         out["lead_s"] = self.lead_s()
         out["accel_model"] = self.cfg.accel_model  # the acceleration carried by the inner-loop model

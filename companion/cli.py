@@ -1,7 +1,7 @@
 """`vsqp-companion`: land the VSQP on the ship over MAVLink.
 
     vsqp-companion --connect udp:127.0.0.1:14550 [--guidance ppo|pid-rel|pid-abs] [--policy PATH]
-                   [--vehicle-sysid 1] [--ship-sysid 17] [--rate 10] [--takeoff]
+                   [--vehicle-sysid 1] [--ship-sysid 17] [--rate 10] [--takeoff] [--engage]
                    [--signing-key FILE] [--log DIR] [--trace CSV] [--summary-json FILE] [--config YAML]
 
 It identifies itself (compid 191, MAV_TYPE_ONBOARD_CONTROLLER heartbeat at 1 Hz, sent
@@ -199,6 +199,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="carry the IMU acceleration to each step's instant with the inner-loop model (default off)",
     )
     p.add_argument("--takeoff", action="store_true", default=None, help="take off from the deck first")
+    p.add_argument(
+        "--engage",
+        action="store_true",
+        default=None,
+        help="ask for GUIDED (PX4: OFFBOARD) once the gates pass, instead of waiting for the pilot's switch",
+    )
+    p.add_argument("--handback-mode", help="the mode an abort hands back in, Copter's name (LOITER, BRAKE, RTL...)")
     p.add_argument("--signing-key", type=Path)
     p.add_argument("--log", type=Path, help="folder for the flight tlog, log, summary, guidance.csv")
     p.add_argument("--summary-json", type=Path)

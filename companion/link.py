@@ -158,8 +158,10 @@ class MavlinkLink:
         """A TIMESYNC request (tc1 = 0): the autopilot echoes ``ts1`` with its own time."""
         self._send(mavlink.MAVLink_timesync_message(0, int(ts1)))
 
-    def set_mode(self, custom_mode: int) -> None:
-        self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)
+    def set_mode(self, base_mode: float, custom_mode: float, custom_sub_mode: float = 0.0) -> None:
+        """MAV_CMD_DO_SET_MODE: Copter's mode number, or PX4's main and sub mode
+        (``companion.flavour.Flavour.mode_command``)."""
+        self.command(mavlink.MAV_CMD_DO_SET_MODE, base_mode, custom_mode, custom_sub_mode)
 
     def status(self, severity: int, text: str) -> None:
         self._send(mavlink.MAVLink_statustext_message(severity, text.encode()[:50]))

@@ -29,7 +29,7 @@ Watchdogs, checked every guidance tick (vehicle time):
   longer than ``time_limit_s`` in the landing phase: **abort**.
 - in the approach, more than ``approach_max_drop_m`` (6 m) below its height, or not settled
   within ``approach_time_limit_s``: **abort** (it drifted; the landing never began).
-- the pilot or the autopilot leaves GUIDED (or disarms) while we command: **stop
+- the pilot or the autopilot leaves GUIDED or OFFBOARD (or disarms) while we command: **stop
   commanding at once** and report (``mode_lost``), never fight the pilot.
 """
 
@@ -90,6 +90,7 @@ class Supervisor:
         self.limits = limits or Limits()
         self.approach_floor_m = approach_height_m - self.limits.approach_max_drop_m
         self.phase = Phase.GATES
+        self.ours = "GUIDED"  # the autopilot's mode the companion flies in (PX4: OFFBOARD)
         self.stale_since_s: float | None = None
         self.phase_since_s: float | None = None  # vehicle time the phase began
         self.events: dict[str, int] = {
@@ -129,7 +130,7 @@ class Supervisor:
         lim = self.limits
         if not guided_armed:
             self.events["mode_lost"] += 1
-            return Check(Verdict.MODE_LOST, "vehicle left GUIDED or disarmed")
+            return Check(Verdict.MODE_LOST, f"vehicle left {self.ours} or disarmed")
         if not values_finite:
             self.events["non_finite"] += 1
             self.events["abort"] += 1

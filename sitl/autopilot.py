@@ -24,6 +24,13 @@ LAND       descend at LAND_SPEED (cm/s) holding position; disarm on touchdown.
 RTL        return over home at the current height, then LAND.
 =========  ==================================================================================
 
+``dialect="px4"`` (``vsqp-sitl --autopilot px4``) keeps these behaviours under PX4's rules
+where a companion sees them: GUIDED is OFFBOARD, which engages only on a stream of setpoints
+that has run for a second (each within COM_OF_LOSS_T, 1 s, of the last; setpoints are
+noted but not flown in any other mode), and a stream that stops for COM_OF_LOSS_T triggers the offboard-loss failsafe, a
+hold in LOITER (AUTO.LOITER), instead of Copter's brake in GUIDED. The front
+(``sitl/vsqp_sitl.py``) speaks PX4's mode encoding for it (``vsqp_common.px4_modes``).
+
 Arming (MAV_CMD_COMPONENT_ARM_DISARM) runs pre-arm checks (mode armable, not already
 armed, vehicle settled); disarm in flight needs the force magic 21196, and "in flight"
 lasts until the land detector has seen the vehicle on the deck for SIM_LAND_DET (1 s, as
@@ -101,8 +108,9 @@ class Params:
             "SIM_MDL_GAIN": 1.0,  # vehicle-model fault: the ANDI loop delivers this times the command
             "SIM_MDL_LAG": 0.0,  # s: vehicle-model fault: extra transport delay of the command
             # s on the deck before the land detector says landed (ArduCopter's
-            # LAND_DETECTOR_TRIGGER_SEC and PX4's LNDMC_TRIG_TIME are 1 s): until then the
-            # landed state is in-air and a disarm is refused, as on a real autopilot
+            # LAND_DETECTOR_TRIGGER_SEC is 1 s; PX4's multicopter detector passes ground
+            # contact and maybe-landed first, on timers): until then the landed state is
+            # in-air and a disarm is refused, as on a real autopilot
             "SIM_LAND_DET": 1.0,
         }
     )
@@ -128,6 +136,18 @@ class Params:
         }
     )
     read_only: frozenset[str] = frozenset({"SIM_SPEEDUP"})
+
+    @classmethod
+    def for_dialect(cls, dialect: str) -> Params:
+        """The parameters of an ``ardupilot`` or a ``px4`` autopilot: PX4 ends a setpoint
+        stream after COM_OF_LOSS_T (1 s) where Copter has GUID_TIMEOUT (3 s)."""
+        params = cls()
+        if dialect == "px4":
+            del params.values["GUID_TIMEOUT"], params.limits["GUID_TIMEOUT"]
+            params.values["COM_OF_LOSS_T"], params.limits["COM_OF_LOSS_T"] = 1.0, (0.0, 60.0)
+        elif dialect != "ardupilot":
+            raise ValueError(f"unknown autopilot dialect {dialect!r}: use ardupilot or px4")
+        return params
 
     def names(self) -> list[str]:
         return sorted(self.values)
@@ -184,11 +204,15 @@ class Autopilot:
         start_height_m: float = 10.0,
         params: Params | None = None,
         seed: int = 0,
+        dialect: str = "ardupilot",
     ):
         if start not in ("airborne", "deck"):
             raise ValueError(f"start must be 'airborne' or 'deck', got {start!r}")
         self.ship = ship
-        self.params = params or Params()
+        self.dialect = dialect  # "px4": OFFBOARD's rules (engaged on a live stream, failsafe on its loss)
+        self.params = params or Params.for_dialect(dialect)
+        self.stream_target: Target | None = None  # px4: the last setpoint received, in any mode
+        self.stream_since_s = math.inf  # px4: when the unbroken setpoint stream began
         self.physics_dt_s = physics_dt_s
         self.vehicle = VehicleBatch(1, model_order, physics_dt_s)
         self.rng = np.random.default_rng(seed)
@@ -214,7 +238,7 @@ class Autopilot:
         if start == "airborne":
             pos = self.pad.pos_ned_m[0] * [1, 1, 0] + [0.0, 0.0, -start_height_m]
             self.vehicle.set_state(np.array([0]), pos[None], np.zeros((1, 3)), np.zeros((1, 3)))
-            self.mode = "GUIDED"
+            self.mode = "GUIDED" if dialect == "ardupilot" else "LOITER"  # PX4: OFFBOARD needs a stream first
             self.armed = True
             self.on_deck = False
             self.hold_ned_m = pos.copy()
@@ -290,9 +314,12 @@ class Autopilot:
         name = mavutil.mode_mapping_acm.get(int(custom_mode))
         if name not in SUPPORTED_MODES:
             return mavlink.MAV_RESULT_DENIED if name else mavlink.MAV_RESULT_UNSUPPORTED
+        if name == "GUIDED" and name != self.mode and self.dialect == "px4" and not self._offboard_available():
+            self.event(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
         if name != self.mode:
             self.mode = name
-            self.target = None
+            self.target = self.stream_target if name == "GUIDED" and self.dialect == "px4" else None
             self.climb_to_d_m = None
             self.hold_ned_m = self.pos_ned_m.copy()
             self.braking = not self.on_deck and (name in HOLD_MODES or name == "GUIDED")
@@ -300,6 +327,18 @@ class Autopilot:
                 self.hold_ned_m = np.array([self.home_ned_m[0], self.home_ned_m[1], self.pos_ned_m[2]])
             self.event(mavlink.MAV_SEVERITY_INFO, f"Mode {name}")
         return mavlink.MAV_RESULT_ACCEPTED
+
+    OFFBOARD_STREAM_S = 1.0  # PX4 engages OFFBOARD on a stream that has run this long
+
+    def _stream_alive(self, at_s: float | None = None) -> bool:
+        """Setpoints still arriving: the last within COM_OF_LOSS_T (at least 0.1 s) of ``at_s``."""
+        t = self.stream_target
+        at_s = self.t_s if at_s is None else at_s
+        return t is not None and at_s - t.received_s <= max(self.params["COM_OF_LOSS_T"], 0.1)
+
+    def _offboard_available(self) -> bool:
+        """PX4 engages OFFBOARD only on a live stream of setpoints that has run for a second."""
+        return self._stream_alive() and self.t_s - self.stream_since_s >= self.OFFBOARD_STREAM_S - 1e-9
 
     def arm(self, arm: bool, force: bool = False) -> int:
         if arm:
@@ -348,9 +387,11 @@ class Autopilot:
         vel_ned_m_s: tuple[float, float, float],
         acc_ned_m_s2: tuple[float, float, float],
     ) -> bool:
-        """A SET_POSITION_TARGET_LOCAL_NED; True if taken. Ignored unless GUIDED and armed;
-        rejected if the frame is not LOCAL_NED or a used field is non-finite or absurd."""
-        if self.mode != "GUIDED" or not self.armed:
+        """A SET_POSITION_TARGET_LOCAL_NED; True if taken. Ignored unless GUIDED and armed
+        (PX4: kept as the stream OFFBOARD would start on, if valid); rejected if the frame is
+        not LOCAL_NED or a used field is non-finite or absurd."""
+        ours = self.mode == "GUIDED" and self.armed
+        if not ours and not (self.dialect == "px4" and self.armed):
             return False
         if frame != mavlink.MAV_FRAME_LOCAL_NED:
             return False
@@ -370,7 +411,13 @@ class Autopilot:
             if used and not (np.all(np.isfinite(v)) and np.all(np.abs(v) <= limit)):
                 return False
             fields.append(v if used else nan3)
-        self.target = Target(fields[0], fields[1], fields[2], int(type_mask), self.t_s)
+        target = Target(fields[0], fields[1], fields[2], int(type_mask), self.t_s)
+        if self.dialect == "px4" and not self._stream_alive():
+            self.stream_since_s = self.t_s  # a new stream begins
+        if not ours:
+            self.stream_target = target
+            return False
+        self.target = self.stream_target = target
         self.climb_to_d_m = None
         self.braking = False
         if self.on_deck and use_acc and fields[2][2] < -0.5:
@@ -413,6 +460,12 @@ class Autopilot:
             return np.array([0.0, 0.0, 0.0])  # unpowered: the model is only valid armed
         p, v = self.pos_ned_m, self.vel_ned_m_s
         if self.mode == "GUIDED":
+            if self.dialect == "px4":
+                if self.target is None or self.t_s - self.target.received_s > self.params["COM_OF_LOSS_T"]:
+                    self.event(mavlink.MAV_SEVERITY_WARNING, "Failsafe: offboard signal lost, holding")
+                    self.set_mode(MODES["LOITER"])  # PX4's offboard-loss failsafe: AUTO.LOITER here
+                    return self._desired_accel()
+                return self._clamp(self._track_target(self.target, p, v))
             timeout = self.params["GUID_TIMEOUT"]
             if self.target is not None and self.t_s - self.target.received_s > timeout:
                 self.target = None

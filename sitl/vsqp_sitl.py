@@ -48,6 +48,7 @@ from sitl.autopilot import FORCE_DISARM_MAGIC, MODES, Autopilot, Params  # noqa:
 from sitl.ship import RecordedShip, TabulatedShip, load_record_csv, make_ship  # noqa: E402
 from vsqp_common.config import strict_from_dict  # noqa: E402
 from vsqp_common.files import write_json_atomic  # noqa: E402
+from vsqp_common.px4_modes import COPTER_TO_PX4, PX4_TO_COPTER, px4_custom_mode, px4_mode_name, px4_name_of  # noqa: E402
 from vsqp_common.signing import counters, harden, read_key_file  # noqa: E402
 from vsqp_common.trace import STATE_FIELDS  # noqa: E402
 
@@ -110,6 +111,7 @@ class SitlConfig:
     wind: float = 0.0
     model_gain: float = 1.0  # vehicle-model fault: delivered / commanded acceleration
     model_lag_s: float = 0.0  # vehicle-model fault: extra command delay
+    autopilot: str = "ardupilot"  # the dialect spoken: ardupilot (Copter) or px4 (sitl.autopilot)
     sensor_noise: float = 0.0
     seed: int = 0
     tlog: str | None = None
@@ -139,6 +141,8 @@ class SitlConfig:
             raise SitlConfigError(f"--model-gain must be in [0.5, 2], got {self.model_gain}")
         if not 0.0 <= self.model_lag_s <= 0.5:
             raise SitlConfigError(f"--model-lag must be in [0, 0.5] s, got {self.model_lag_s}")
+        if self.autopilot not in ("ardupilot", "px4"):
+            raise SitlConfigError(f"--autopilot must be ardupilot or px4, got {self.autopilot!r}")
         if self.start not in ("airborne", "deck"):
             raise SitlConfigError(f"--start must be airborne or deck, got {self.start!r}")
         if not self.out and not self.master:
@@ -289,7 +293,7 @@ class Sitl:
 
     def __init__(self, cfg: SitlConfig):
         self.cfg = cfg
-        params = Params()
+        params = Params.for_dialect(cfg.autopilot)
         params.values["SIM_SPEEDUP"] = float(cfg.speedup)
         params.values["SIM_WIND_SPD"] = float(cfg.wind)
         params.values["SIM_NOISE"] = float(cfg.sensor_noise)
@@ -297,7 +301,9 @@ class Sitl:
         params.values["SIM_MDL_LAG"] = float(cfg.model_lag_s)
         self.physics_dt_s = 1.0 / cfg.physics_hz
         self.ship = TabulatedShip(make_sitl_ship(cfg.ship, cfg.max_episode_s, cfg.seed), self.physics_dt_s)
-        self.ap = Autopilot(self.ship, cfg.model, self.physics_dt_s, cfg.start, cfg.start_height_m, params, cfg.seed)
+        self.ap = Autopilot(
+            self.ship, cfg.model, self.physics_dt_s, cfg.start, cfg.start_height_m, params, cfg.seed, cfg.autopilot
+        )
         self.rng = np.random.default_rng(cfg.seed + 1)
         self.plane = TangentPlane(cfg.origin_lat_deg, cfg.origin_lon_deg, cfg.deck_alt_m)
         self.boot_wall_s = time.time()
@@ -513,8 +519,10 @@ class Sitl:
         if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             return ap.arm(p[0] > 0.5, force=int(round(p[1])) == FORCE_DISARM_MAGIC)
         if command == mavlink.MAV_CMD_DO_SET_MODE:
-            if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or not math.isfinite(p[1]):
+            if not all(math.isfinite(x) for x in p[:3]) or not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return mavlink.MAV_RESULT_UNSUPPORTED
+            if self.cfg.autopilot == "px4":  # main and sub mode
+                return self.set_px4_mode(px4_name_of(p[1], p[2]))
             return ap.set_mode(int(p[1]))
         if command == mavlink.MAV_CMD_NAV_TAKEOFF:
             return ap.takeoff(p[6])
@@ -568,9 +576,16 @@ class Sitl:
         link.next_any_s = self.t_s
         return mavlink.MAV_RESULT_ACCEPTED
 
+    def set_px4_mode(self, px4_name: str) -> int:
+        name = PX4_TO_COPTER.get(px4_name)
+        return mavlink.MAV_RESULT_UNSUPPORTED if name is None else self.ap.set_mode(MODES[name])
+
     def on_set_mode(self, link: Link, msg) -> None:
         if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self.ap.set_mode(msg.custom_mode)
+            if self.cfg.autopilot == "px4":
+                self.set_px4_mode(px4_mode_name(msg.custom_mode))
+            else:
+                self.ap.set_mode(msg.custom_mode)
 
     def on_set_position_target_local_ned(self, link: Link, msg) -> None:
         self.counters["setpoints"] += 1
@@ -671,6 +686,12 @@ class Sitl:
             if ap.armed:
                 base |= m.MAV_MODE_FLAG_SAFETY_ARMED
             status = m.MAV_STATE_ACTIVE if ap.armed else m.MAV_STATE_STANDBY
+            if self.cfg.autopilot == "px4":
+                px4_name = COPTER_TO_PX4[ap.mode]
+                base = mavutil.px4_map[px4_name][0] | (m.MAV_MODE_FLAG_SAFETY_ARMED if ap.armed else 0)
+                return m.MAVLink_heartbeat_message(
+                    m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_PX4, base, px4_custom_mode(px4_name), status, 3
+                )
             return m.MAVLink_heartbeat_message(
                 m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_ARDUPILOTMEGA, base, ap.custom_mode, status, 3
             )
@@ -797,6 +818,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wind", type=float, help="gust acceleration std, m/s^2")
     p.add_argument("--model-gain", type=float, help="vehicle-model fault: delivered/commanded accel (0.5-2)")
     p.add_argument("--model-lag", type=float, dest="model_lag_s", help="vehicle-model fault: extra delay, s")
+    p.add_argument(
+        "--autopilot", choices=("ardupilot", "px4"), help="the dialect: Copter's GUIDED (default) or PX4's OFFBOARD"
+    )
     p.add_argument("--report-json", help="touchdowns and counters (written at each touchdown and at exit)")
     p.add_argument("--sensor-noise", type=float)
     p.add_argument("--seed", type=int)

@@ -81,6 +81,30 @@ def test_a_vehicle_pressed_back_onto_the_deck_after_a_lift_off_touches_down_agai
     assert ap.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
 
 
+def test_px4_engages_offboard_only_on_a_live_stream_and_holds_when_it_stops():
+    """PX4's rules: airborne it waits in LOITER; OFFBOARD is refused without setpoints
+    arriving, engaged with them (flying the one streamed before the switch), and left for
+    LOITER, its offboard-loss failsafe, COM_OF_LOSS_T after the last."""
+    ap = autopilot(dialect="px4")
+    assert ap.mode == "LOITER" and "GUID_TIMEOUT" not in ap.params.values
+    assert ap.set_mode(MODES["GUIDED"]) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED and ap.mode == "LOITER"
+    frame, up = mavlink.MAV_FRAME_LOCAL_NED, (0.0, 0.0, -1.0)
+    assert not ap.set_position_target(ACCEL_ONLY_MASK, frame, (0, 0, 0), (0, 0, 0), up)  # noted, not flown
+    ap.step(0.1)
+    assert abs(ap.vel_ned_m_s[2]) < 0.05  # LOITER holds
+    assert ap.set_mode(MODES["GUIDED"]) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED  # a stream of 0.1 s
+    for _ in range(10):  # a second of it
+        ap.set_position_target(ACCEL_ONLY_MASK, frame, (0, 0, 0), (0, 0, 0), up)
+        ap.step(0.1)
+    assert ap.set_mode(MODES["GUIDED"]) == OK and ap.mode == "GUIDED"
+    for _ in range(10):
+        assert ap.set_position_target(ACCEL_ONLY_MASK, frame, (0, 0, 0), (0, 0, 0), up)
+        ap.step(0.1)
+    assert ap.vel_ned_m_s[2] < -0.5  # the streamed climb is flown
+    ap.step(ap.params["COM_OF_LOSS_T"] + 0.2)
+    assert ap.mode == "LOITER" and any("offboard" in t for _, t in ap.events)
+
+
 def test_hard_impact_is_a_crash():
     ap = autopilot(ship="seastate:2")
     ap.set_position_target(ACCEL_ONLY_MASK, mavlink.MAV_FRAME_LOCAL_NED, (0, 0, 0), (0, 0, 0), (0, 0, 2.5))

@@ -15,6 +15,7 @@ from companion.policy import Policy
 from companion.supervisor import Phase, Verdict
 from sitl.autopilot import body_from_ned
 from training.env import EnvConfig, LandingCore
+from vsqp_common.px4_modes import px4_custom_mode
 
 mavlink = mavutil.mavlink
 ORIGIN = (51.9, 3.5, 5.0)
@@ -40,6 +41,7 @@ class Outbox:
     setpoints: list = field(default_factory=list)
     commands: list = field(default_factory=list)
     modes: list = field(default_factory=list)
+    sub_modes: list = field(default_factory=list)
     texts: list = field(default_factory=list)
     velocities: list = field(default_factory=list)
     params: list = field(default_factory=list)
@@ -60,16 +62,28 @@ class Outbox:
     def command(self, command, *params):
         self.commands.append((command, params))
 
-    def set_mode(self, custom_mode):
+    def set_mode(self, base_mode, custom_mode, custom_sub_mode=0.0):
         self.modes.append(custom_mode)
+        self.sub_modes.append(custom_sub_mode)
 
     def status(self, severity, text):
         self.texts.append(text)
 
 
-def heartbeat(mode=GUIDED, armed=True):
+def heartbeat(mode=GUIDED, armed=True, autopilot=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA):
     base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
-    return Msg("HEARTBEAT", type=mavlink.MAV_TYPE_QUADROTOR, base_mode=base, custom_mode=mode)
+    return Msg("HEARTBEAT", type=mavlink.MAV_TYPE_QUADROTOR, autopilot=autopilot, base_mode=base, custom_mode=mode)
+
+
+def ship_heartbeat():
+    return Msg(
+        "HEARTBEAT",
+        sysid=17,
+        type=mavlink.MAV_TYPE_SURFACE_BOAT,
+        autopilot=mavlink.MAV_AUTOPILOT_GENERIC,
+        base_mode=0,
+        custom_mode=0,
+    )
 
 
 def vehicle_msgs(t_s, pos, vel, acc):
@@ -109,6 +123,7 @@ class World:
         self.veh = [np.array(veh_pos, float), np.zeros(3), np.zeros(3)]
         self.pad = [np.array(pad_pos, float), np.zeros(3)]
         self.mode, self.armed = GUIDED, True
+        self.autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
         self.landed_state = mavlink.MAV_LANDED_STATE_IN_AIR
         self.vehicle_alive = self.ship_alive = True
 
@@ -116,7 +131,7 @@ class World:
         self.comp.on_message(m, self.t)  # mono clock == vehicle clock (speed-up 1)
 
     def start(self):
-        self.feed(heartbeat(self.mode, self.armed))
+        self.feed(heartbeat(self.mode, self.armed, self.autopilot))
         self.feed(
             Msg(
                 "GPS_GLOBAL_ORIGIN",
@@ -125,13 +140,13 @@ class World:
                 altitude=int(ORIGIN[2] * 1000),
             )
         )
-        self.feed(Msg("HEARTBEAT", sysid=17, type=mavlink.MAV_TYPE_SURFACE_BOAT, base_mode=0, custom_mode=0))
+        self.feed(ship_heartbeat())
 
     def step(self, dt=0.05):
         self.t += dt
         if self.vehicle_alive:
             if round(self.t * 20) % 20 == 0:
-                self.feed(heartbeat(self.mode, self.armed))
+                self.feed(heartbeat(self.mode, self.armed, self.autopilot))
             if round(self.t * 20) % 4 == 0:
                 self.feed(Msg("EXTENDED_SYS_STATE", vtol_state=3, landed_state=self.landed_state))
             for m in vehicle_msgs(self.t, *self.veh):
@@ -139,7 +154,7 @@ class World:
         if self.ship_alive and round(self.t * 20) % 2 == 0:
             self.feed(ship_msg(self.t, *self.pad))
             if round(self.t * 20) % 20 == 0:
-                self.feed(Msg("HEARTBEAT", sysid=17, type=mavlink.MAV_TYPE_SURFACE_BOAT, base_mode=0, custom_mode=0))
+                self.feed(ship_heartbeat())
         if round(self.t * 20) % 2 == 0:
             self.comp.tick(self.t)
 
@@ -208,6 +223,88 @@ def test_gates_verify_stream_rates(every):
         if round(world.t * 20) % every:
             comp.arrivals["LOCAL_POSITION_NED"].pop()
     assert comp.outcome == "aborted" and "LOCAL_POSITION_NED at 20 Hz" in comp.reason
+
+
+def px4_world(**cfg):
+    """A PX4 vehicle (HEARTBEAT.autopilot PX4, modes in PX4's encoding), armed in POSCTL."""
+    comp, out = make(**cfg)
+    world = World(comp)
+    world.autopilot, world.mode = mavlink.MAV_AUTOPILOT_PX4, px4_custom_mode("POSCTL")
+    return comp, out, world
+
+
+def test_on_px4_a_hold_is_streamed_until_the_pilot_engages_offboard():
+    """PX4 engages OFFBOARD only on a live setpoint stream: once the gates pass, the
+    companion streams a zero-velocity hold (no acceleration target: the vehicle is not
+    ours yet) and sets COM_OF_LOSS_T, not GUID_TIMEOUT; in OFFBOARD it approaches and
+    lands; a switch out of OFFBOARD stops it at once, naming OFFBOARD."""
+    comp, out, world = px4_world()
+    world.start()
+    world.run(3.0)
+    assert comp.flavour.name == "px4" and comp.supervisor.phase == Phase.GATES and comp.outcome is None
+    assert any("switch to OFFBOARD" in t for t in out.texts)
+    assert comp.counts["prime_setpoints"] >= 10 and not out.setpoints  # a stream, at the tick rate
+    assert all(np.array_equal(v, np.zeros(3)) for _, v in out.velocities)
+    assert out.params and all(name == "COM_OF_LOSS_T" for name, _ in out.params)
+    world.mode = px4_custom_mode("OFFBOARD")
+    world.run(3.0)
+    assert comp.supervisor.phase in (Phase.APPROACH, Phase.LANDING) and out.setpoints
+    world.mode = px4_custom_mode("POSCTL")  # the pilot takes it back
+    world.feed(heartbeat(world.mode, world.armed, world.autopilot))
+    n = len(out.setpoints)
+    world.run(1.0)
+    assert len(out.setpoints) == n and comp.outcome == "aborted" and "OFFBOARD" in comp.reason
+    assert comp.summary()["autopilot"] == "px4"
+
+
+def test_on_px4_the_pilot_must_switch_within_the_gate_timeout():
+    comp, out, world = px4_world(gate_timeout_s=2.0)
+    world.start()
+    world.run(5.0)
+    assert comp.outcome == "aborted" and "not switched to OFFBOARD" in comp.reason and not out.setpoints
+
+
+def test_on_px4_takeoff_is_refused_and_an_abort_hands_back_in_px4s_hold():
+    comp, out, world = px4_world(takeoff=True)
+    world.start()
+    world.run(2.0)
+    assert comp.outcome == "aborted" and "--takeoff" in comp.reason and not out.setpoints and not out.modes
+    comp, out, world = px4_world()
+    world.mode = px4_custom_mode("OFFBOARD")
+    world.start()
+    world.run(3.0)
+    world.ship_alive = False  # the beacon goes silent: hold, then abort and hand back
+    world.run(8.0)
+    assert comp.outcome == "aborted"
+    _, main, sub = mavutil.px4_map["LOITER"]  # AUTO.LOITER, PX4's hold
+    assert (out.modes[-1], out.sub_modes[-1]) == (main, sub)
+
+
+@pytest.mark.parametrize("dialect", ["ardupilot", "px4"])
+def test_engage_asks_for_the_companions_mode(dialect):
+    """``engage``: once the gates pass the companion asks for GUIDED (on PX4, OFFBOARD after
+    a second of setpoint stream, which Copter does not need) and approaches once granted."""
+    if dialect == "px4":
+        comp, out, world = px4_world(engage=True)
+        ours, main = px4_custom_mode("OFFBOARD"), mavutil.px4_map["OFFBOARD"][1]
+    else:
+        comp, out = make(engage=True)
+        world = World(comp)
+        world.mode, ours, main = 5, GUIDED, GUIDED  # armed in LOITER
+    world.start()
+    for _ in range(120):
+        world.step()
+        if out.modes and world.mode != ours:
+            assert out.modes[-1] == main  # the mode asked for
+            world.mode = ours  # granted
+    assert comp.supervisor.phase in (Phase.APPROACH, Phase.LANDING) and out.setpoints
+    assert (comp.counts["prime_setpoints"] > 0) is (dialect == "px4")
+    assert any("engaging" in t for t in out.texts)
+
+
+def test_the_hand_back_mode_is_checked_when_configured():
+    with pytest.raises(ValueError, match="handback_mode"):
+        CompanionConfig(handback_mode="ACRO")
 
 
 def test_gate_timeout_names_what_is_missing():

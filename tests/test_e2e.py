@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from tests.conftest import REPO
-from tests.sitl_harness import free_udp_port, mavlink, mavutil, set_mode, wait_for
+from tests.sitl_harness import command, free_udp_port, mavlink, mavutil, set_mode, wait_for
 from tools import obs_replay
 from tools.loop_check import check
 
@@ -184,3 +184,27 @@ def test_beacon_loss_mid_descent_holds_then_aborts(flight):
     assert s["outcome"] == "aborted" and "ship beacon" in s["reason"]
     assert s["safety_events"]["hold"] > 0 and s["safety_events"]["abort"] == 1
     assert vehicle_mode_becomes(f.gcs, 5)  # handed back: LOITER
+
+
+@pytest.mark.parametrize("who", ["pilot", "engage"])
+def test_landing_on_a_px4_autopilot(flight, who):
+    """The same companion against the SITL speaking PX4 (``--autopilot px4``): it finds the
+    dialect in the HEARTBEAT, streams a hold so that OFFBOARD can be engaged, and the pilot
+    (here the test's ground station) or the companion itself (``--engage``) engages it; the
+    landing then runs as on Copter, with COM_OF_LOSS_T in place of GUID_TIMEOUT and the
+    touchdown confirmed by the autopilot."""
+    args = ("--guidance", "ppo", *(("--engage",) if who == "engage" else ()))
+    f = flight(("--speedup", "10", "--ship", "paper", "--seed", "3", "--autopilot", "px4"), args)
+    if who == "pilot":
+        assert f.wait_text("switch to OFFBOARD", 60) is not None
+        acks = []
+        for _ in range(3):  # as a pilot would, again if PX4 has not seen the stream yet
+            acks.append(command(f.gcs, mavlink.MAV_CMD_DO_SET_MODE, *mavutil.px4_map["OFFBOARD"]))
+            if acks[-1] is not None and acks[-1].result == mavlink.MAV_RESULT_ACCEPTED:
+                break
+        assert acks[-1] is not None and acks[-1].result == mavlink.MAV_RESULT_ACCEPTED, [a and a.result for a in acks]
+    rc, s, out = f.finish()
+    assert s["autopilot"] == "px4" and s["outcome"] in ("landed", "crashed"), (s, out)
+    assert s["messages"]["prime_setpoints"] > 0 and s["messages"]["setpoints"] > 20
+    assert s["guid_timeout_s"] == pytest.approx(0.3, abs=1e-3)  # COM_OF_LOSS_T, set and echoed
+    assert s["touchdown_confirmed_by"] in ("landed state", "disarm accepted", "disarmed"), s

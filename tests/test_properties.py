@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from companion.cli import load_config
 from companion.policy import SHIPPED_POLICY, PolicyFileError, load_policy
 from sitl.vsqp_sitl import SitlConfigError, load_sitl_config
-from tests.test_companion import Msg, World, make
+from tests.test_companion import Msg, World, make, mavlink
 from tools.fault_relay import FaultSpecError, parse_spec
 from training.train import ConfigError, train_config
 
@@ -164,10 +164,11 @@ MESSAGE = st.one_of(
         st.integers(-(2**31), 2**31 - 1),
     ),
     st.builds(
-        lambda s, m, b: Msg("HEARTBEAT", sysid=s, type=2, base_mode=b, custom_mode=m),
+        lambda s, m, b, a: Msg("HEARTBEAT", sysid=s, type=2, autopilot=a, base_mode=b, custom_mode=m),
         st.sampled_from([1, 2, 17, 255]),
         st.integers(0, 2**32 - 1),
         st.integers(0, 255),
+        st.sampled_from([mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, mavlink.MAV_AUTOPILOT_PX4, 0, 255]),
     ),
 )
 

@@ -314,3 +314,26 @@ def test_set_mode_message_changes_mode():
         assert hb is not None
         state = wait_for(c, lambda m: is_("EXTENDED_SYS_STATE")(m) and m.landed_state == 4, 5)  # LANDING
         assert state is not None
+
+
+def test_the_px4_dialect_speaks_px4_modes_and_engages_offboard_only_on_a_stream():
+    """``--autopilot px4``: the HEARTBEAT names PX4 with its mode encoding, OFFBOARD is
+    refused (temporarily) without setpoints arriving and engaged with them, and COM_OF_LOSS_T
+    is the setpoint timeout."""
+    from pymavlink import mavutil
+
+    with running_sitl("--speedup", "5", "--autopilot", "px4") as (_, c):
+        hb = wait_for(c, lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1, 10)
+        assert hb is not None and hb.autopilot == mavlink.MAV_AUTOPILOT_PX4
+        assert mavutil.interpret_px4_mode(hb.base_mode, hb.custom_mode) == "LOITER"
+        offboard = mavutil.px4_map["OFFBOARD"]
+        refused = command(c, mavlink.MAV_CMD_DO_SET_MODE, *offboard)
+        assert refused is not None and refused.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        for _ in range(15):  # PX4 wants a second of it
+            send_accel(c, 0.0, 0.0, 0.0)
+            wait_for(c, lambda m: m.get_type() == "HEARTBEAT", 0.05)
+        accepted = command(c, mavlink.MAV_CMD_DO_SET_MODE, *offboard)
+        assert accepted is not None and accepted.result == mavlink.MAV_RESULT_ACCEPTED
+        c.mav.param_request_read_send(1, 1, b"COM_OF_LOSS_T", -1)
+        value = wait_for(c, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "COM_OF_LOSS_T", 5)
+        assert value is not None and value.param_value == pytest.approx(1.0)

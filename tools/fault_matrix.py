@@ -99,6 +99,8 @@ DIAGNOSTIC_CELLS: list[Cell] = [
         Cell(f"{c.name}, accel model", c.relay, c.sitl, ("--accel-model", "on"))
         for c in (_link(0, 0), _link(0.1, 0.05))
     ),
+    # the SITL speaking PX4 (OFFBOARD, COM_OF_LOSS_T), the companion engaging OFFBOARD itself
+    *(Cell(f"{c.name}, px4", c.relay, ("--autopilot", "px4"), ("--engage",)) for c in (_link(0, 0), _link(0.1, 0.05))),
 ]
 
 
