@@ -85,8 +85,10 @@ class CompanionConfig:
     """Set the autopilot's GUID_TIMEOUT (Copter) or COM_OF_LOSS_T (PX4) to this at
     start-up (None: leave it). An acceleration target persists until it times out (3 s by
     default on Copter, 1 s on PX4), so a lost uplink would keep the last command going; at
-    0.3 s (three setpoints at 10 Hz) Copter brakes and holds, and PX4 takes its
-    offboard-loss failsafe."""
+    0.3 s (three setpoints at 10 Hz) Copter brakes and holds until the next setpoint. PX4
+    takes its offboard-loss failsafe instead and leaves OFFBOARD for good, so there it is
+    at least 0.5 s: at 0.3 s two setpoints lost in a row on a 10 % lossy link ended 11 of
+    20 landings (docs/reliability.md, "PX4")."""
     latency_lead: float = 0.0
     """Fly the guidance law on the state predicted this fraction of the link's round trip
     (TIMESYNC, summary ``round_trip_s``) ahead; 0 turns it off. The vehicle clock is
@@ -247,13 +249,17 @@ class Companion:
         if mtype == "HEARTBEAT":
             if msg.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER or msg.get_srcComponent() != 1:
                 return  # another companion or a camera on the same system
-            self.mode = msg.custom_mode
-            self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             flavour = flavour_of(msg.autopilot)
+            if "heartbeat" in self.seen and flavour != self.flavour:
+                self.counts["rejected"] += 1  # an autopilot does not change its dialect: not this vehicle's
+                self._note_rejection(f"HEARTBEAT of a {flavour.name} autopilot from a {self.flavour.name} one")
+                return
             if flavour != self.flavour:
                 self.flavour = flavour
                 self.supervisor.ours = flavour.ours
                 self.log(f"companion: a {flavour.name} autopilot, flown in {flavour.ours}")
+            self.mode = msg.custom_mode
+            self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             self.seen["heartbeat"] = now if math.isfinite(now) else 0.0
         elif mtype == "LOCAL_POSITION_NED":
             if self.vehicle.on_local_position(
@@ -291,9 +297,9 @@ class Companion:
         elif (
             mtype == "PARAM_VALUE"
             and msg.param_id == self.flavour.timeout_param
-            and self.cfg.guid_timeout_s is not None
+            and self.setpoint_timeout_s() is not None
         ):
-            if math.isfinite(msg.param_value) and abs(msg.param_value - self.cfg.guid_timeout_s) < 1e-3:
+            if math.isfinite(msg.param_value) and abs(msg.param_value - self.setpoint_timeout_s()) < 1e-3:
                 if self.guid_timeout_confirmed is None:
                     self.log(f"companion: autopilot {msg.param_id} = {msg.param_value:.2f} s")
                 self.guid_timeout_confirmed = float(msg.param_value)
@@ -710,11 +716,17 @@ class Companion:
     GUID_TIMEOUT_RETRY_S = 1.0  # wall seconds between PARAM_SETs until the autopilot echoes it
     GUID_TIMEOUT_TRIES = 5  # then give up: an autopilot without it never echoes
 
+    def setpoint_timeout_s(self) -> float | None:
+        """The setpoint timeout to set: ``guid_timeout_s``, at least the dialect's floor
+        (PX4 leaves OFFBOARD for good when it runs out; Copter brakes until the next)."""
+        want = self.cfg.guid_timeout_s
+        return None if want is None else max(want, self.flavour.timeout_floor_s)
+
     def _configure_autopilot(self, mono_s: float) -> None:
         """Set GUID_TIMEOUT (Copter) or COM_OF_LOSS_T (PX4) until the autopilot's
         PARAM_VALUE confirms it. Not a gate: an autopilot without it is still flown, with a
         warning."""
-        want = self.cfg.guid_timeout_s
+        want = self.setpoint_timeout_s()
         if want is None or self.guid_timeout_confirmed is not None or "heartbeat" not in self.seen:
             return
         if mono_s - self._guid_timeout_sent_mono < self.GUID_TIMEOUT_RETRY_S:

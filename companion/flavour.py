@@ -33,6 +33,9 @@ class Flavour:
     ours: str  # the mode the companion flies in, in this dialect's names
     timeout_param: str  # seconds a setpoint stream outlives its last setpoint
     stream_before_ours: bool  # the autopilot engages ``ours`` only on a live setpoint stream
+    # the shortest setpoint timeout worth setting: PX4 leaves OFFBOARD for good when it runs
+    # out, so it must outlast a link's loss bursts (5 setpoints lost in a row at 10 Hz)
+    timeout_floor_s: float = 0.0
 
     def mode_name(self, custom_mode: int | None) -> str:
         """The mode's name in this dialect (``UNKNOWN`` for a number it lacks)."""
@@ -58,7 +61,7 @@ class Flavour:
 
 
 ARDUPILOT = Flavour("ardupilot", "GUIDED", "GUID_TIMEOUT", stream_before_ours=False)
-PX4 = Flavour("px4", "OFFBOARD", "COM_OF_LOSS_T", stream_before_ours=True)
+PX4 = Flavour("px4", "OFFBOARD", "COM_OF_LOSS_T", stream_before_ours=True, timeout_floor_s=0.5)
 
 
 def flavour_of(autopilot: int) -> Flavour:

@@ -245,7 +245,7 @@ def test_on_px4_a_hold_is_streamed_until_the_pilot_engages_offboard():
     assert any("switch to OFFBOARD" in t for t in out.texts)
     assert comp.counts["prime_setpoints"] >= 10 and not out.setpoints  # a stream, at the tick rate
     assert all(np.array_equal(v, np.zeros(3)) for _, v in out.velocities)
-    assert out.params and all(name == "COM_OF_LOSS_T" for name, _ in out.params)
+    assert out.params and all(p == ("COM_OF_LOSS_T", 0.5) for p in out.params)  # not 0.3: PX4 does not come back
     world.mode = px4_custom_mode("OFFBOARD")
     world.run(3.0)
     assert comp.supervisor.phase in (Phase.APPROACH, Phase.LANDING) and out.setpoints
@@ -255,6 +255,20 @@ def test_on_px4_a_hold_is_streamed_until_the_pilot_engages_offboard():
     world.run(1.0)
     assert len(out.setpoints) == n and comp.outcome == "aborted" and "OFFBOARD" in comp.reason
     assert comp.summary()["autopilot"] == "px4"
+
+
+def test_the_autopilots_dialect_is_kept_from_its_first_heartbeat():
+    """A HEARTBEAT from the vehicle's ids in the other dialect (a spoof, or a second
+    autopilot) is rejected and counted: its mode would mean something else."""
+    comp, out = make()
+    world = World(comp)
+    world.start()
+    world.run(3.0)
+    assert comp.flavour.name == "ardupilot" and comp.guided_armed()
+    comp.on_message(heartbeat(px4_custom_mode("POSCTL"), True, mavlink.MAV_AUTOPILOT_PX4), world.t)
+    assert comp.flavour.name == "ardupilot" and comp.guided_armed() and comp.counts["rejected"] >= 1
+    world.run(1.0)
+    assert comp.outcome is None
 
 
 def test_on_px4_the_pilot_must_switch_within_the_gate_timeout():

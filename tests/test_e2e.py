@@ -206,5 +206,5 @@ def test_landing_on_a_px4_autopilot(flight, who):
     rc, s, out = f.finish()
     assert s["autopilot"] == "px4" and s["outcome"] in ("landed", "crashed"), (s, out)
     assert s["messages"]["prime_setpoints"] > 0 and s["messages"]["setpoints"] > 20
-    assert s["guid_timeout_s"] == pytest.approx(0.3, abs=1e-3)  # COM_OF_LOSS_T, set and echoed
+    assert s["guid_timeout_s"] == pytest.approx(0.5, abs=1e-3)  # COM_OF_LOSS_T at PX4's floor, set and echoed
     assert s["touchdown_confirmed_by"] in ("landed state", "disarm accepted", "disarmed"), s

@@ -130,9 +130,11 @@ def test_reduced_fault_matrix(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.timeout(300)
-def test_fuzz_during_a_landing_crashes_nothing():
-    result = fuzz.run(packets=3000, rate_hz=1500, speedup=5, seed=3)
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_fuzz_during_a_landing_crashes_nothing(autopilot):
+    result = fuzz.run(packets=3000, rate_hz=1500, speedup=5, seed=3, autopilot=autopilot)
     assert result["crashes"] == 0, result
+    assert result["autopilot"] == autopilot
     assert result["companion"]["outcome"] in ("landed", "crashed", "aborted") and not result["companion"]["traceback"]
     assert result["sitl"]["alive_throughout"] and result["sitl"]["acked_after_flood"]
     msgs = result["companion"]["messages"]

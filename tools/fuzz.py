@@ -1,6 +1,6 @@
 """Fuzz the companion and the SITL with bad MAVLink during a real landing: neither may crash.
 
-    python -m tools.fuzz [--packets 20000] [--rate 1500] [--speedup 1] [--seed 0] [--json OUT]
+    python -m tools.fuzz [--packets 20000] [--rate 1500] [--speedup 1] [--seed 0] [--json OUT] [--autopilot px4]
 
 A SITL and a companion land over loopback while this program sends bad datagrams to
 both: to the companion's port, and to a second SITL link (``--master udpin:``). Classes:
@@ -178,7 +178,9 @@ def datagram(frames: Frames, to_sitl: bool) -> tuple[str, bytes]:
 STARTUP_S = 60.0  # wall seconds to wait for the landing to start before the flood
 
 
-def run(packets: int, rate_hz: float, speedup: float, seed: int, timeout_s: float = 300.0) -> dict:
+def run(
+    packets: int, rate_hz: float, speedup: float, seed: int, timeout_s: float = 300.0, autopilot: str = "ardupilot"
+) -> dict:
     rng = random.Random(seed)
     frames = Frames(rng)
     comp_port, sitl_port = free_port(), free_port()
@@ -187,7 +189,7 @@ def run(packets: int, rate_hz: float, speedup: float, seed: int, timeout_s: floa
         sitl = subprocess.Popen(
             [sys.executable, "sitl/vsqp_sitl.py", "--out", f"udp:127.0.0.1:{comp_port}"]
             + ["--master", f"udpin:127.0.0.1:{sitl_port}", "--speedup", str(speedup), "--seed", str(seed)]
-            + ["--report-json", str(tmp / "sitl.json"), "--wait-for-client"],
+            + ["--report-json", str(tmp / "sitl.json"), "--wait-for-client", "--autopilot", autopilot],
             cwd=REPO,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
@@ -195,7 +197,8 @@ def run(packets: int, rate_hz: float, speedup: float, seed: int, timeout_s: floa
         )
         comp = subprocess.Popen(
             [sys.executable, "-m", "companion.cli", "--connect", f"udp:127.0.0.1:{comp_port}", "--quiet"]
-            + ["--summary-json", str(tmp / "summary.json"), "--timeout", str(timeout_s), "--log", str(tmp / "log")],
+            + ["--summary-json", str(tmp / "summary.json"), "--timeout", str(timeout_s), "--log", str(tmp / "log")]
+            + (["--engage"] if autopilot == "px4" else []),  # no pilot here to switch to OFFBOARD
             cwd=REPO,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
@@ -271,6 +274,7 @@ def run(packets: int, rate_hz: float, speedup: float, seed: int, timeout_s: floa
         "packets": total,
         "seed": seed,
         "speedup": speedup,
+        "autopilot": autopilot,
         "crashes": crashes,
         "companion": {
             "sent": dict(sent["companion"]),
@@ -327,9 +331,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--speedup", type=float, default=1.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path)
+    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot", help="the SITL's dialect")
     p.add_argument("--doc", type=Path, help="write the counts into this markdown file between the fuzz markers")
     args = p.parse_args(argv)
-    result = run(args.packets, args.rate, args.speedup, args.seed)
+    result = run(args.packets, args.rate, args.speedup, args.seed, autopilot=args.autopilot)
     if args.json:
         write_json_atomic(args.json, result)
     if args.doc:
