@@ -307,7 +307,12 @@ class Companion:
             self.round_trip.on_reply(msg.ts1, mono_s, self.clock.rate)
         elif mtype == "STATUSTEXT":
             self.log(f"vehicle: {msg.text}")
-        elif mtype == "COMMAND_ACK" and msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+        elif (
+            mtype == "COMMAND_ACK"
+            and msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+            and getattr(msg, "target_system", 0) in (0, self.cfg.vehicle_sysid)  # ours (0: MAVLink 1, unaddressed)
+            and getattr(msg, "target_component", 0) in (0, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)
+        ):
             # the disarm sent at a contact: accepted, the autopilot holds the vehicle landed
             in_touchdown = self.supervisor.phase == Phase.TOUCHDOWN
             accepted = msg.result == mavlink.MAV_RESULT_ACCEPTED
@@ -438,13 +443,17 @@ class Companion:
         thrust at the bottom): a zero target would hover on the deck unconfirmed, and a
         contact read a few cm early (the beacon's pad is that far off at times) would hover
         over a heaving deck until it rose into the vehicle. Pressed, the first lands and the
-        second touches down at the press's speed."""
+        second touches down at the press's speed.
+
+        The deck's vertical velocity is added only while the beacon is fresh: projected on
+        from a stale fix, a rising deck's would become a climb away from the deck."""
         pad = self.ship.state(now_s) or self.ship.last
         target = np.zeros(3)
         if pad is not None:
             target[:2] = np.clip(pad.vel_ned_m_s[:2], -self.HOLD_MAX_SPEED_M_S, self.HOLD_MAX_SPEED_M_S)
-            target[2] = float(pad.vel_ned_m_s[2])
-        target[2] = float(np.clip(target[2], -self.HOLD_MAX_CLIMB_M_S, self.HOLD_MAX_CLIMB_M_S)) + self.PRESS_M_S
+            if self.ship.age_s(now_s) <= self.supervisor.limits.ship_stale_near_deck_s:
+                target[2] = float(np.clip(pad.vel_ned_m_s[2], -self.HOLD_MAX_CLIMB_M_S, self.HOLD_MAX_CLIMB_M_S))
+        target[2] += self.PRESS_M_S
         self._send_velocity(target, now_s)
         if now_s - self._disarm_sent_s >= self.DISARM_RETRY_S - 1e-9:
             self._request_disarm(now_s)
@@ -589,6 +598,10 @@ class Companion:
             return
         if phase == Phase.TOUCHDOWN:
             confirmed = self._contact_confirmed()
+            if not confirmed and not self.guided_armed():  # armed, and the pilot took it: hands off
+                self.supervisor.events["mode_lost"] += 1
+                self._finish("aborted", f"vehicle left {self.flavour.ours} during the touchdown: stopped commanding")
+                return
             if not confirmed:
                 self._press(now)
             if self.touchdown is not None and now < self.supervisor.phase_since_s + self.SETTLE_S:
@@ -605,11 +618,15 @@ class Companion:
                     mavlink.MAV_SEVERITY_WARNING,
                     f"Companion: touchdown unconfirmed, {refused} disarm{'s' if refused != 1 else ''} refused",
                 )
+                # Not left armed with nobody commanding: the autopilot's LAND descends onto
+                # the deck and disarms when its own detector fires.
+                self.out.set_mode(*self.flavour.mode_command(self.flavour.local_name("LAND")))
             self.confirmed_by = self.confirmation()
             self._judge_impact()
             td = self.touchdown
             self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: impact {td.v_rel_z:.2f} m/s ({td.impact_from})")
-            self._finish("landed" if self._soft() else "crashed", "touchdown")
+            why = "touchdown" if self.confirmed_by else "touchdown, unconfirmed: handed to LAND"
+            self._finish("landed" if self._soft() else "crashed", why)
             return
         if (
             phase == Phase.LANDING
@@ -757,7 +774,8 @@ class Companion:
                     self.priming_since_mono, self.priming_since_s = self._mono, now
                     self._prime(now, self._mono)
                     return  # still in the gates: _prime waits (and streams, on PX4) until it is ours
-                self._finish("aborted", f"vehicle is not {ours} and armed (use --takeoff from the deck)")
+                hint = "arm it and switch to" if self.flavour.stream_before_ours else "use --takeoff from the deck, or"
+                self._finish("aborted", f"vehicle is not {ours} and armed ({hint} {ours})")
                 return
             self.supervisor.enter(Phase.APPROACH, now)
 

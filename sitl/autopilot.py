@@ -25,11 +25,14 @@ RTL        return over home at the current height, then LAND.
 =========  ==================================================================================
 
 ``dialect="px4"`` (``vsqp-sitl --autopilot px4``) keeps these behaviours under PX4's rules
-where a companion sees them: GUIDED is OFFBOARD, which engages only on a stream of setpoints
-that has run for a second (each within COM_OF_LOSS_T, 1 s, of the last; setpoints are
-noted but not flown in any other mode), and a stream that stops for COM_OF_LOSS_T triggers the offboard-loss failsafe, a
-hold in LOITER (AUTO.LOITER), instead of Copter's brake in GUIDED. The front
-(``sitl/vsqp_sitl.py``) speaks PX4's mode encoding for it (``vsqp_common.px4_modes``).
+where a companion sees them: GUIDED is OFFBOARD, which engages only on a stream of
+setpoints that has run for a second (each within COM_OF_LOSS_T, 1 s, of the last;
+setpoints are noted but not flown in any other mode; PX4's documentation asks for the
+second from v1.14, older versions only for a live stream). A stream that stops for
+COM_OF_LOSS_T triggers the offboard-loss failsafe: a hold in LOITER (AUTO.LOITER, PX4's
+"Hold"; its default with an RC link is Position mode), instead of Copter's brake in
+GUIDED. The front (``sitl/vsqp_sitl.py``) speaks PX4's mode encoding for it
+(``vsqp_common.px4_modes``).
 
 Arming (MAV_CMD_COMPONENT_ARM_DISARM) runs pre-arm checks (mode armable, not already
 armed, vehicle settled); disarm in flight needs the force magic 21196, and "in flight"
@@ -420,7 +423,8 @@ class Autopilot:
         self.target = self.stream_target = target
         self.climb_to_d_m = None
         self.braking = False
-        if self.on_deck and use_acc and fields[2][2] < -0.5:
+        climbs_off = use_vel and fields[1][2] < float(self.pad.vel_ned_m_s[0, 2]) - self.LIFT_OFF_M_S
+        if self.on_deck and ((use_acc and fields[2][2] < -0.5) or climbs_off):
             self._lift_off()
         return True
 
@@ -461,7 +465,7 @@ class Autopilot:
         p, v = self.pos_ned_m, self.vel_ned_m_s
         if self.mode == "GUIDED":
             if self.dialect == "px4":
-                if self.target is None or self.t_s - self.target.received_s > self.params["COM_OF_LOSS_T"]:
+                if self.target is None or not self._stream_alive():  # the stream's last setpoint is the target
                     self.event(mavlink.MAV_SEVERITY_WARNING, "Failsafe: offboard signal lost, holding")
                     self.set_mode(MODES["LOITER"])  # PX4's offboard-loss failsafe: AUTO.LOITER here
                     return self._desired_accel()
@@ -523,6 +527,7 @@ class Autopilot:
         return np.array([min(max(a[0], -xy), xy), min(max(a[1], -xy), xy), min(max(a[2], -z), z)])
 
     CLEARANCE_M = 0.3
+    LIFT_OFF_M_S = 0.2  # a velocity target this much faster up than the deck lifts off it
 
     def _check_contact(self) -> None:
         pad_p, pad_v = self.pad.pos_ned_m[0], self.pad.vel_ned_m_s[0]

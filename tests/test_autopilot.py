@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from companion.link import VELOCITY_ONLY_MASK
 from sitl.autopilot import ACCEL_ONLY_MASK, MODES, Autopilot, Params
 from sitl.vsqp_sitl import SitlConfig, SitlConfigError, make_sitl_ship
 from tests.sitl_harness import mavlink
@@ -65,20 +66,19 @@ def test_a_vehicle_pressed_back_onto_the_deck_after_a_lift_off_touches_down_agai
     assert ap.set_position_target(up, mavlink.MAV_FRAME_LOCAL_NED, (0, 0, 0), (0, 0, 0), (0, 0, -1.0))
     assert not ap.on_deck  # lifted off
     ap.step(0.05)
-    vel_only = 0x0FFF & ~(
-        mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
-        | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
-        | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE
-    )
     for _ in range(100):  # the deck falls away at first: about 2.5 s back down to it
         vz = float(ap.pad.vel_ned_m_s[0, 2]) + 0.3
-        ap.set_position_target(vel_only, mavlink.MAV_FRAME_LOCAL_NED, (0, 0, 0), (0, 0, vz), (0, 0, 0))
+        ap.set_position_target(VELOCITY_ONLY_MASK, mavlink.MAV_FRAME_LOCAL_NED, (0, 0, 0), (0, 0, vz), (0, 0, 0))
         ap.step(0.05)
         if ap.on_deck:
             break
     assert ap.on_deck and len(ap.touchdowns) == 2
     ap.step(ap.params["SIM_LAND_DET"])
     assert ap.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+    # a velocity target faster up than the deck lifts off it (a hold's climb, an abort's)
+    pad_vz = float(ap.pad.vel_ned_m_s[0, 2])
+    ap.set_position_target(VELOCITY_ONLY_MASK, mavlink.MAV_FRAME_LOCAL_NED, (0, 0, 0), (0, 0, pad_vz - 1.0), (0, 0, 0))
+    assert not ap.on_deck
 
 
 def test_px4_engages_offboard_only_on_a_live_stream_and_holds_when_it_stops():

@@ -10,6 +10,7 @@ from pymavlink import mavutil
 
 from companion.app import GUIDED, Companion, CompanionConfig
 from companion.estimator import GRAVITY_M_S2
+from companion.flavour import COPTER_MODES
 from companion.guidance import PidRel, PpoGuidance
 from companion.policy import Policy
 from companion.supervisor import Phase, Verdict
@@ -304,13 +305,17 @@ def test_engage_asks_for_the_companions_mode(dialect):
     else:
         comp, out = make(engage=True)
         world = World(comp)
-        world.mode, ours, main = 5, GUIDED, GUIDED  # armed in LOITER
+        world.mode, ours, main = COPTER_MODES["LOITER"], GUIDED, GUIDED  # armed in LOITER
     world.start()
+    streamed_at_ask = None
     for _ in range(120):
         world.step()
         if out.modes and world.mode != ours:
             assert out.modes[-1] == main  # the mode asked for
+            streamed_at_ask = comp.counts["prime_setpoints"] if streamed_at_ask is None else streamed_at_ask
             world.mode = ours  # granted
+    # on PX4 only after a second of stream at the 10 Hz tick (PX4 engages OFFBOARD on no less)
+    assert streamed_at_ask >= (Companion.PRIME_S * 10 if dialect == "px4" else 0)
     assert comp.supervisor.phase in (Phase.APPROACH, Phase.LANDING) and out.setpoints
     assert (comp.counts["prime_setpoints"] > 0) is (dialect == "px4")
     assert any("engaging" in t for t in out.texts)
@@ -597,6 +602,55 @@ def test_disarms_refused_by_the_land_detector_are_retried_until_accepted():
     assert presses and all(v[2] == pytest.approx(Companion.PRESS_M_S) for v in presses)  # the deck is still
 
 
+def test_the_press_ignores_a_stale_beacons_deck_velocity():
+    """The beacon goes silent at the contact with the deck rising at 1 m/s: projected on,
+    its velocity would make the press a climb of 0.7 m/s away from the deck; the press
+    stays a plain descent of PRESS_M_S."""
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+    world.run(3.0)
+    world.pad[1] = np.array([0.0, 0.0, -1.0])  # the deck rising
+    world.veh[0], world.veh[1] = world.pad[0].copy(), world.pad[1].copy()
+    world.run(0.2)
+    assert comp.supervisor.phase == Phase.TOUCHDOWN
+    world.ship_alive = False
+    world.run(1.5)
+    late = [v for _, v in out.velocities[-5:]]
+    assert late and all(v[2] == pytest.approx(Companion.PRESS_M_S) for v in late)
+
+
+def test_a_pilot_taking_the_vehicle_during_the_touchdown_ends_it_at_once():
+    comp, out, world = on_the_pad_answering_disarms(None, 1.0)
+    assert comp.supervisor.phase == Phase.TOUCHDOWN
+    world.mode = COPTER_MODES["LOITER"]
+    world.feed(heartbeat(world.mode, world.armed))
+    n = len(out.commands)
+    world.run(2.0)
+    assert comp.outcome == "aborted" and "during the touchdown" in comp.reason
+    assert len(out.commands) == n  # no more disarms sent to the pilot's vehicle
+
+
+def test_a_disarm_ack_for_someone_else_confirms_nothing():
+    """A ground station's accepted disarm (addressed to it) is not the companion's."""
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+    world.run(3.0)
+    world.veh[0], world.veh[1] = np.array([0.0, 0.0, 0.0]), np.zeros(3)
+    world.run(0.2)
+    assert comp.supervisor.phase == Phase.TOUCHDOWN
+    gcs_ack = Msg(
+        "COMMAND_ACK",
+        command=mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+        result=mavlink.MAV_RESULT_ACCEPTED,
+        target_system=255,
+        target_component=mavlink.MAV_COMP_ID_MISSIONPLANNER,
+    )
+    world.feed(gcs_ack)
+    assert comp.confirmation() is None and comp.disarm["refusals"] == 0
+
+
 def test_an_unconfirmed_contact_that_stays_down_stands_after_confirm_s():
     """No word from the autopilot, or only refusals: the vehicle pressed onto the pad stays
     there, so after CONFIRM_S the estimates' touchdown stands, reported unconfirmed with the
@@ -619,7 +673,8 @@ def test_an_unconfirmed_contact_that_stays_down_stands_after_confirm_s():
         sent = s["disarm"]["requests"]
         assert sent >= Companion.CONFIRM_S / Companion.DISARM_RETRY_S
         assert s["disarm"]["refusals"] == (sent - 1 if answers else 0)
-        assert any("unconfirmed" in t for t in out.texts)
+        assert any("unconfirmed" in t for t in out.texts) and "unconfirmed" in s["reason"]
+        assert out.modes[-1] == COPTER_MODES["LAND"]  # handed to the autopilot's LAND, not left armed
 
 
 def test_vehicle_clock_ignores_arrival_jitter_and_measures_the_rate():

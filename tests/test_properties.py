@@ -168,7 +168,9 @@ MESSAGE = st.one_of(
         st.sampled_from([1, 2, 17, 255]),
         st.integers(0, 2**32 - 1),
         st.integers(0, 255),
-        st.sampled_from([mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, mavlink.MAV_AUTOPILOT_PX4, 0, 255]),
+        st.sampled_from(
+            [mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, mavlink.MAV_AUTOPILOT_PX4, mavlink.MAV_AUTOPILOT_GENERIC, 255]
+        ),
     ),
 )
 

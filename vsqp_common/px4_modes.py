@@ -35,5 +35,8 @@ def px4_mode_name(custom_mode: int) -> str:
 
 
 def px4_name_of(main_mode: float, sub_mode: float) -> str:
-    """The PX4 mode of MAV_CMD_DO_SET_MODE's main and sub mode parameters."""
-    return px4_mode_name((int(main_mode) << MAIN_SHIFT) | (int(sub_mode) << SUB_SHIFT))
+    """The PX4 mode of MAV_CMD_DO_SET_MODE's main and sub mode parameters (each a byte)."""
+    main, sub = int(main_mode), int(sub_mode)
+    if not (0 <= main <= 0xFF and 0 <= sub <= 0xFF):
+        return "UNKNOWN"
+    return px4_mode_name((main << MAIN_SHIFT) | (sub << SUB_SHIFT))
