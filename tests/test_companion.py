@@ -884,6 +884,15 @@ def test_latency_lead_settings_out_of_range_are_refused(tmp_path, bad):
         load_config(path, {})
 
 
+def test_the_command_line_refuses_an_unknown_hand_back_mode_before_connecting(capsys):
+    """A typo in --handback-mode used to be a KeyError at the hand-back, mid-abort: now one
+    clear error and exit 2 at start-up (nothing is connected: the port is never opened)."""
+    from companion import cli
+
+    rc = cli.main(["--connect", "udp:127.0.0.1:1", "--handback-mode", "ACRO", "--quiet", "--engage"])
+    assert rc == 2 and "handback_mode" in capsys.readouterr().err
+
+
 def test_stale_limits_tighten_near_the_deck():
     from companion.supervisor import Limits, Supervisor
 
