@@ -394,14 +394,8 @@ class Companion:
         if self.supervisor.phase == Phase.TOUCHDOWN:
             self.recent_samples.append(sample)
             return
-        if self.supervisor.phase == Phase.CLIMB_OUT:
-            self.recent_samples.append(sample)
-            while now_s - self.recent_samples[0]["t"] > self.IMPACT_WINDOW_S:
-                self.recent_samples.popleft()
-            self.last_height_m = height
-            return
         on_ground = self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
-        if (height <= 0.0 or on_ground) and self.touchdown is None:
+        if self.supervisor.phase == Phase.LANDING and (height <= 0.0 or on_ground) and self.touchdown is None:
             self.touchdown = self._touchdown_from(self.recent_samples[-1] if self.recent_samples else sample)
         self.recent_samples.append(sample)
         while now_s - self.recent_samples[0]["t"] > self.IMPACT_WINDOW_S:
@@ -419,15 +413,10 @@ class Companion:
     DISARM_RETRY_S = 0.5  # vehicle seconds between disarms while the autopilot refuses them
     PRESS_M_S = 0.3  # the descent relative to the deck flown after a contact until confirmed
 
-    def _contact_confirmed(self) -> bool:
-        """The autopilot says the vehicle is down: its landed state, or disarmed (the
-        disarm sent at the contact accepted, which ArduPilot and PX4 refuse in flight, or
-        a crash)."""
-        return self.confirmation() is not None
-
     def confirmation(self) -> str | None:
-        """How the autopilot confirmed the touchdown: ``landed state``, ``disarm accepted``
-        or ``disarmed`` (None: it has not)."""
+        """How the autopilot says the vehicle is down: ``landed state``, ``disarm accepted``
+        (the disarm sent at the contact, which ArduPilot and PX4 refuse in flight) or
+        ``disarmed`` (a crash, too); None: it has not."""
         if self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
             return "landed state"
         if self.disarm_accepted:
@@ -450,7 +439,7 @@ class Companion:
         pad = self.ship.state(now_s) or self.ship.last
         target = np.zeros(3)
         if pad is not None:
-            target[:2] = np.clip(pad.vel_ned_m_s[:2], -self.HOLD_MAX_SPEED_M_S, self.HOLD_MAX_SPEED_M_S)
+            target[:2] = self._follow_xy(pad)
             if self.ship.age_s(now_s) <= self.supervisor.limits.ship_stale_near_deck_s:
                 target[2] = float(np.clip(pad.vel_ned_m_s[2], -self.HOLD_MAX_CLIMB_M_S, self.HOLD_MAX_CLIMB_M_S))
         target[2] += self.PRESS_M_S
@@ -597,7 +586,7 @@ class Companion:
             self._climb_out_tick(now)
             return
         if phase == Phase.TOUCHDOWN:
-            confirmed = self._contact_confirmed()
+            confirmed = self.confirmation() is not None
             if not confirmed and not self.guided_armed():  # armed, and the pilot took it: hands off
                 self.supervisor.events["mode_lost"] += 1
                 self._finish("aborted", f"vehicle left {self.flavour.ours} during the touchdown: stopped commanding")
@@ -633,7 +622,7 @@ class Companion:
             and self.touchdown is None
             and self.recent_samples
             and self.last_height_m < 0.5
-            and self._contact_confirmed()
+            and self.confirmation() is not None
         ):
             # The autopilot saw the contact first (landed state, or a crash disarm): a touchdown,
             # not a mode loss. The latest sample may already be on the deck (moving with it),
@@ -707,12 +696,16 @@ class Companion:
         last_pad = self.ship.last
         if last_pad is None:
             return target
-        target[:2] = np.clip(last_pad.vel_ned_m_s[:2], -self.HOLD_MAX_SPEED_M_S, self.HOLD_MAX_SPEED_M_S)
+        target[:2] = self._follow_xy(last_pad)
         vehicle_d = k.vehicle_pos_ned_m[0, 2] if k is not None else self.vehicle.pos[2]
         if not math.isfinite(vehicle_d) or last_pad.pos_ned_m[2] - vehicle_d < clearance_m:
             rise = max(0.0, -float(last_pad.vel_ned_m_s[2]))
             target[2] = -min(self.HOLD_CLIMB_M_S + rise, self.HOLD_MAX_CLIMB_M_S)
         return target
+
+    def _follow_xy(self, pad: Kinematic) -> np.ndarray:
+        """The pad's horizontal velocity, capped: what a velocity target (hold, press) follows."""
+        return np.clip(pad.vel_ned_m_s[:2], -self.HOLD_MAX_SPEED_M_S, self.HOLD_MAX_SPEED_M_S)
 
     TIMESYNC_PERIOD_S = 1.0  # wall seconds between TIMESYNC requests
 

@@ -21,10 +21,9 @@ from dataclasses import dataclass
 
 from pymavlink import mavutil
 
-from vsqp_common.px4_modes import COPTER_TO_PX4, px4_mode_name
+from vsqp_common.px4_modes import COPTER_MODES, COPTER_TO_PX4, px4_mode_name
 
 mavlink = mavutil.mavlink
-COPTER_MODES = {name: number for number, name in mavutil.mode_mapping_acm.items()}
 
 
 @dataclass(frozen=True)

@@ -55,10 +55,11 @@ from pymavlink import mavutil
 
 from sitl.ship import PadState, ShipBatch
 from sitl.vehicle import POS, VEL, VehicleBatch
+from vsqp_common.px4_modes import COPTER_MODES
 
 mavlink = mavutil.mavlink
 GRAVITY_M_S2 = 9.80665
-MODES = {name: number for number, name in mavutil.mode_mapping_acm.items()}
+MODES = COPTER_MODES
 HOLD_MODES = {"LOITER", "BRAKE", "POSHOLD", "ALT_HOLD", "STABILIZE"}
 SUPPORTED_MODES = HOLD_MODES | {"GUIDED", "LAND", "RTL"}
 ARMABLE_MODES = {"GUIDED", "LOITER", "ALT_HOLD", "STABILIZE", "POSHOLD"}
@@ -333,11 +334,10 @@ class Autopilot:
 
     OFFBOARD_STREAM_S = 1.0  # PX4 engages OFFBOARD on a stream that has run this long
 
-    def _stream_alive(self, at_s: float | None = None) -> bool:
-        """Setpoints still arriving: the last within COM_OF_LOSS_T (at least 0.1 s) of ``at_s``."""
+    def _stream_alive(self) -> bool:
+        """Setpoints still arriving: the last within COM_OF_LOSS_T (at least 0.1 s)."""
         t = self.stream_target
-        at_s = self.t_s if at_s is None else at_s
-        return t is not None and at_s - t.received_s <= max(self.params["COM_OF_LOSS_T"], 0.1)
+        return t is not None and self.t_s - t.received_s <= max(self.params["COM_OF_LOSS_T"], 0.1)
 
     def _offboard_available(self) -> bool:
         """PX4 engages OFFBOARD only on a live stream of setpoints that has run for a second."""
@@ -423,8 +423,10 @@ class Autopilot:
         self.target = self.stream_target = target
         self.climb_to_d_m = None
         self.braking = False
-        climbs_off = use_vel and fields[1][2] < float(self.pad.vel_ned_m_s[0, 2]) - self.LIFT_OFF_M_S
-        if self.on_deck and ((use_acc and fields[2][2] < -0.5) or climbs_off):
+        if self.on_deck and (
+            (use_acc and fields[2][2] < -0.5)
+            or (use_vel and fields[1][2] < float(self.pad.vel_ned_m_s[0, 2]) - self.LIFT_OFF_M_S)
+        ):
             self._lift_off()
         return True
 

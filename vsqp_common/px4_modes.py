@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pymavlink import mavutil
 
+COPTER_MODES = {name: number for number, name in mavutil.mode_mapping_acm.items()}  # Copter's mode numbers
 COPTER_TO_PX4 = {
     "GUIDED": "OFFBOARD",
     "LOITER": "LOITER",
