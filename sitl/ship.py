@@ -79,6 +79,10 @@ class ShipBatch(Protocol):
         """Pad state at the episodes' own times ``t_s``: all N, or those in ``index``
         (then ``t_s`` has one entry per index)."""
 
+    def past_heave_m(self, ago_s: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """The pad's down position ``(len(ago_s), len(index))`` ``ago_s`` (>= 0) before
+        the episodes' time zero: the deck's history a reset episode starts with."""
+
 
 # --------------------------------------------------------------------------------------
 # Harmonic models: the paper's sinusoids and spectral seas share one representation.
@@ -337,6 +341,8 @@ class HarmonicShip:
         if not self.models:
             raise ValueError("HarmonicShip needs at least one model")
         self.n_harmonics = max(n_harmonics(m) for m in self.models)
+        # the harmonics that may move any axis come first; those after move the heave alone
+        self._k_all = max(n_harmonics(m) if isinstance(m, PaperShipConfig) else 0 for m in self.models)
         # amplitude, omega, phase, amp*omega, amp*omega^2, and the phasor cos/sin parts
         self._h = np.zeros((7, self.n_harmonics, self.n, N_AXES))
         self._h[self.COS] = 1.0
@@ -426,17 +432,29 @@ class HarmonicShip:
             vel += incr / RW_DT_S
         return PadState(pos, vel, acc)
 
+    def past_heave_m(self, ago_s: np.ndarray, index: np.ndarray) -> np.ndarray:
+        # the sinusoids' down axis alone (the walk is zero before time zero): what
+        # ``state`` gives, a fifth of the work for a reset's few episodes
+        idx = np.atleast_1d(index)
+        amp, omega, phase = (self._h[row][:, idx, Z] for row in (self.AMP, self.OMEGA, self.PHASE))
+        arg = phase[:, None, :] - omega[:, None, :] * np.asarray(ago_s, dtype=float)[None, :, None]
+        return np.einsum("km,kdm->dm", amp, np.sin(arg))
+
     def advance(self, dt_s: float) -> PadState:
         if dt_s != self._rot_dt_s:
             self._rot = _rotation(self._h[self.OMEGA], dt_s)
             self._rot_dt_s = dt_s
-        c, s = self._h[self.COS], self._h[self.SIN]
-        rc, rs = self._rot
-        c_new = c * rc
-        c_new -= s * rs
-        s *= rc
-        s += c * rs
-        c[...] = c_new
+        # Harmonics from _k_all on move the heave alone (spectral seas): their other axes'
+        # phasors are left as they are (zero amplitude), a third of the work.
+        k = self._k_all
+        for part in ((slice(0, k), slice(None), slice(None)), (slice(k, None), slice(None), Z)):
+            c, s = self._h[self.COS][part], self._h[self.SIN][part]
+            rc, rs = self._rot[0][part], self._rot[1][part]
+            c_new = c * rc
+            c_new -= s * rs
+            s *= rc
+            s += c * rs
+            c[...] = c_new
         self.t_s += dt_s
         if self._has_walk:
             u = self.t_s / RW_DT_S + 1e-9
@@ -455,11 +473,17 @@ class HarmonicShip:
 
     def _from_phasors(self, rows: np.ndarray | slice) -> PadState:
         """Pad state of ``rows`` at their clocks, from the phasors and the walk state."""
-        h = self._h[:, :, rows]
-        sin = h[self.SIN]
-        pos = (h[self.AMP] * sin).sum(axis=0)
-        vel = (h[self.AMP_W] * h[self.COS]).sum(axis=0)
-        acc = (h[self.AMP_W2] * sin).sum(axis=0)
+        k = self._k_all
+        rows_used = (self.AMP, self.AMP_W, self.AMP_W2, self.COS, self.SIN)
+        amp, amp_w, amp_w2, cos, sin = (self._h[row, :k][:, rows] for row in rows_used)
+        pos = (amp * sin).sum(axis=0)
+        vel = (amp_w * cos).sum(axis=0)
+        acc = (amp_w2 * sin).sum(axis=0)
+        if k < self.n_harmonics:  # the heave-only harmonics
+            amp, amp_w, amp_w2, cos, sin = (self._h[row, k:, :, Z][:, rows] for row in rows_used)
+            pos[:, Z] += np.einsum("km,km->m", amp, sin)
+            vel[:, Z] += np.einsum("km,km->m", amp_w, cos)
+            acc[:, Z] += np.einsum("km,km->m", amp_w2, sin)
         np.negative(acc, out=acc)
         if self._has_walk:
             frac = self.t_s[rows] / RW_DT_S - self._knot[rows]
@@ -746,6 +770,11 @@ class RecordedShip:
     def advance(self, dt_s: float) -> PadState:
         self.t_s += dt_s
         return self.state(self.t_s)
+
+    def past_heave_m(self, ago_s: np.ndarray, index: np.ndarray) -> np.ndarray:
+        idx = np.atleast_1d(index)
+        ago = np.asarray(ago_s, dtype=float)
+        return self.state(np.repeat(-ago, idx.size), np.tile(idx, ago.size)).pos_ned_m[:, Z].reshape(ago.size, idx.size)
 
     def state(self, t_s: np.ndarray, index: np.ndarray | None = None) -> PadState:
         t0 = self.t0_s if index is None else self.t0_s[np.atleast_1d(index)]

@@ -17,6 +17,12 @@ def test_env_speed_bench_prints_ratios():
     assert "single gymnasium env" in out and "VecEnv N=64" in out and "x single" in out
 
 
+def test_env_speed_bench_flies_a_training_configs_env_with_a_policy():
+    args = ("--config", "training/configs/contact_tune.yaml", "--policy", "companion/policies/default.npz")
+    out = bench("env_speed.py", "--seconds", "0.05", "--repeats", "1", "--sizes", "8", *args)
+    assert "contact_tune.yaml" in out and "default.npz" in out and "VecEnv N=8" in out
+
+
 def test_pad_accel_bench_prints_ratios():
     out = bench("pad_accel.py", "--episodes", "8", "--seconds", "6", "--scenarios", "paper")
     assert "paper" in out and out.strip().endswith("x")

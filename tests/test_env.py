@@ -45,13 +45,32 @@ def test_start_state_follows_eq17():
     assert np.all(core.vehicle.state[3:] == 0.0)
 
 
-@pytest.mark.parametrize("scenario", ["paper-train", "seastate:4", ("paper-train", "seastate:3")])
-def test_vec_env_equals_single_env(scenario):
+# Every per-step draw (gusts, lost commands, lost beacon fixes) and the heave history:
+# a batch steps each slot's episode as the single env does.
+DISTURBED = {
+    "observation": "deckhistcmd26-v1",
+    "obs_delay_s": (0.0, 0.1),
+    "action_loss": (0.0, 0.3),
+    "gust_m_s2": (0.0, 0.6),
+    "beacon_loss": (0.0, 0.3),
+}
+
+
+@pytest.mark.parametrize(
+    "scenario, extra",
+    [
+        ("paper-train", {}),
+        ("seastate:4", {}),
+        (("paper-train", "seastate:3"), {}),
+        (("paper-train", "seastate:3"), DISTURBED),
+    ],
+)
+def test_vec_env_equals_single_env(scenario, extra):
     n = 3
-    vec = make_vec_env(n, ship=scenario)
+    vec = make_vec_env(n, ship=scenario, **extra)
     vec.seed(100)
     obs_vec = vec.reset()
-    singles = [VSQPShipLandingEnv(ship=scenario) for _ in range(n)]
+    singles = [VSQPShipLandingEnv(ship=scenario, **extra) for _ in range(n)]
     obs = [s.reset(seed=100 + i)[0] for i, s in enumerate(singles)]
     np.testing.assert_array_equal(obs_vec, np.array(obs))
     rng = np.random.default_rng(0)
@@ -495,3 +514,24 @@ def test_with_physics_substeps_a_touchdown_is_judged_where_it_reaches_the_deck()
     assert result["touchdown"][0] and judged is not None
     np.testing.assert_allclose(result["v_rel_z"][0], judged, atol=2e-3)
     assert at_end - judged > 0.02  # the step's end would have judged it harder
+
+
+@pytest.mark.parametrize("extra", [{"observation": "deckhistcmd26-v1"}, DISTURBED])
+def test_what_a_few_slots_see_is_their_share_of_what_all_see(extra):
+    core = LandingCore(5, EnvConfig(ship=("paper-train", "seastate:3"), **extra), seeds=range(5))
+    core.reset_envs(np.arange(5))
+    for _ in range(12):
+        core.step(np.full((5, 3), 0.2))
+    rows = np.array([3, 1])
+    for few, every in zip(core.seen(rows), core.seen(), strict=True):
+        np.testing.assert_array_equal(few, every[rows])
+
+
+def test_an_episode_stepped_past_its_limit_reuses_its_draws():
+    """Evaluation may step finished slots on; their per-step draws wrap round."""
+    cfg = EnvConfig(ship="paper", max_episode_s=1.0, **DISTURBED)
+    core = LandingCore(2, cfg, seeds=[1, 2])
+    core.reset_envs(np.arange(2))
+    for _ in range(3 * cfg.max_steps):
+        core.step(np.zeros((2, 3)))
+    assert np.all(np.isfinite(core.obs))

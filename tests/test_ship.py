@@ -94,6 +94,15 @@ def test_advance_equals_closed_form(models, dt_s):
         np.testing.assert_allclose(got, want, atol=1e-8)
 
 
+@pytest.mark.parametrize("models", [PaperShipConfig(), (PaperShipConfig(), SpectralShipConfig(sea_state=5))])
+def test_past_heave_is_the_closed_forms_down_position_before_time_zero(models):
+    ship = make_ship(models, n=6)
+    ago, index = 0.1 * np.arange(43), np.array([1, 4, 5])
+    want = ship.state(np.repeat(-ago, index.size), np.tile(index, ago.size)).pos_ned_m[:, 2]
+    np.testing.assert_allclose(ship.past_heave_m(ago, index), want.reshape(ago.size, index.size), atol=1e-12)
+    assert np.ptp(ship.past_heave_m(ago, index)) > 0.1  # the deck moved
+
+
 def test_harmonic_velocity_and_acceleration_are_derivatives():
     ship = make_ship((PaperShipConfig(rw_step_m=0.0), SpectralShipConfig(sea_state=5)))
     t, h = np.full(ship.n, 7.3), 1e-5
@@ -103,12 +112,15 @@ def test_harmonic_velocity_and_acceleration_are_derivatives():
     np.testing.assert_allclose(s.acc_ned_m_s2, (sp.vel_ned_m_s - sm.vel_ned_m_s) / (2 * h), atol=1e-5)
 
 
-def test_reset_of_some_episodes_leaves_the_others():
-    ship = make_ship(PaperShipConfig(), n=8)
+@pytest.mark.parametrize("models", [PaperShipConfig(), (PaperShipConfig(), SpectralShipConfig(sea_state=4))])
+def test_reset_of_some_episodes_leaves_the_others(models):
+    ship = make_ship(models, n=8)
     for _ in range(30):
         ship.advance(0.1)
     before = ship.state(ship.t_s)
-    ship.reset(np.array([2, 5]), np.random.default_rng(9).random((2, ship.n_uniforms)))
+    fresh = ship.reset(np.array([2, 5]), np.random.default_rng(9).random((2, ship.n_uniforms)))
+    for got, want in zip(fresh, ship.state(np.zeros(2), np.array([2, 5])), strict=True):
+        np.testing.assert_allclose(got, want, atol=1e-12)  # the new episodes at their time zero
     after = ship.advance(0.0)
     keep = [0, 1, 3, 4, 6, 7]
     np.testing.assert_allclose(after.pos_ned_m[keep], before.pos_ned_m[keep], atol=1e-12)
@@ -250,6 +262,10 @@ def test_recorded_interpolation_passes_samples_and_has_smooth_velocity():
     for _ in range(100):
         a = ship.advance(0.1)
     np.testing.assert_allclose(a.pos_ned_m, ship.state(np.full(4, 10.0)).pos_ned_m, atol=1e-9)
+    ago = np.array([0.0, 0.5, 2.0])  # the record before each episode's start
+    past = ship.past_heave_m(ago, np.array([1, 3]))
+    np.testing.assert_allclose(past[:, 0], -0.5 * np.sin(w * (t0[1] - ago)), atol=0.01)
+    np.testing.assert_allclose(past[:, 1], -0.5 * np.sin(w * (t0[3] - ago)), atol=0.01)
 
 
 def test_recorded_offsets_stay_inside_gap_free_segments():

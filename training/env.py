@@ -130,6 +130,9 @@ N, E, D = 0, 1, 2
 MAX_DELAY_STEPS = 2  # the longest observation or command delay, in guidance steps
 MAX_CLOSING_M_S = 10.0  # faster than vehicle and deck can close: slots farther than a step of it cannot touch down
 GUST_TAU_S = 2.0  # correlation time of the gusts (as the SITL's SIM_WIND_SPD)
+# Columns of LandingCore.step_noise: the gust's three normals, then the loss uniforms.
+GUST_NOISE, CMD_LOSS_U, BEACON_LOSS_U = slice(0, 3), 3, 4
+NOISE_COLUMNS = 5
 
 
 def beacon_velocity(vel_ned_m_s: np.ndarray) -> np.ndarray:
@@ -305,6 +308,11 @@ class LandingCore:
         self.loss_p = np.zeros(self.n)
         self.gust_std = np.zeros(self.n)
         self.gust = np.zeros((self.n, 3))
+        # Each episode's per-step draws, made at its reset from the slot's generator (one draw
+        # per episode, not one per slot and step): gust normals (3), the command's loss and
+        # the beacon fix's loss uniforms. Zero where the episode drew none (gust_std,
+        # loss_p and beacon_p are zero there too).
+        self.step_noise = np.zeros((cfg.max_steps, self.n, NOISE_COLUMNS))
         # Pad kinematics at the slots' current times (for guidance laws and logging).
         self.pad = PadState(np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros((self.n, 3)))
         # The pad as the companion sees it (pad_observation: beacon): quantised velocity, estimated acceleration.
@@ -363,8 +371,8 @@ class LandingCore:
         self.command[index] = 0.0
         if self.sent is not None:
             self.sent[index] = 0.0
-        if n_beacon:
-            self.beacon_p[index] = _uniform(cfg.beacon_loss, draws[:, -1])
+        self.beacon_p[index] = _uniform(cfg.beacon_loss, draws[:, -1]) if n_beacon else 0.0
+        self._draw_step_noise(index)
         if n_link:
             link = draws[:, n_ship + 11 : n_ship + 11 + n_link]
             obs_delay = _uniform(cfg.obs_delay_s, link[:, 0])
@@ -376,7 +384,9 @@ class LandingCore:
             self.loss_p[index] = _uniform(cfg.action_loss, link[:, 2])
             self.gust_std[index] = _uniform(cfg.gust_m_s2, link[:, 3])
             self.cmd_hist[:, index] = 0.0
-            self.gust[index] = 0.0
+        else:
+            self.loss_p[index] = self.gust_std[index] = 0.0
+        self.gust[index] = 0.0
         start = np.array([0.0, 0.0, -cfg.start_height_m])
         pos = pad.pos_ned_m + start + cfg.start_pos_spread_m * u[:, 0:3]
         vel = cfg.start_vel_spread_m_s * u[:, 3:6]
@@ -392,37 +402,63 @@ class LandingCore:
         self.fix_age_s[index] = 0.0
         if self.heave_lags.size:
             depth = len(self.heave_buf)
-            past = self.ship.state(np.repeat(-cfg.dt_s * np.arange(depth), index.size), np.tile(index, depth))
-            self.heave_buf[:, index] = past.pos_ned_m[:, D].reshape(depth, index.size)
+            self.heave_buf[:, index] = self.ship.past_heave_m(cfg.dt_s * np.arange(depth), index)
         if n_link:
             self.seen_hist[:, :, index] = self._now()[:, index][None]
-        seen = self.seen()
         sent = None if self.sent is None else self.sent[index]
-        self.obs[index] = build_observation(
-            self.layout, *(None if x is None else x[index] for x in seen), sent, self.t_s[index]
-        )
+        self.obs[index] = build_observation(self.layout, *self.seen(index), sent, self.t_s[index])
 
-    def seen(self) -> Kinematics:
+    def _draw_step_noise(self, index: np.ndarray) -> None:
+        """Slots ``index``'s per-step draws for the whole episode (``step_noise``), after
+        its start's: only the columns the config uses, so an undisturbed episode draws none."""
+        cfg, steps = self.cfg, self.cfg.max_steps
+        gusts, loss, beacon = cfg.gust_m_s2[1] > 0, cfg.action_loss[1] > 0, cfg.beacon_loss[1] > 0
+        self.step_noise[:, index] = 0.0
+        if not (gusts or loss or beacon):
+            return
+        for i in index:
+            rng = self.rngs[i]
+            if gusts:
+                self.step_noise[:, i, GUST_NOISE] = rng.standard_normal((steps, 3))
+            if loss:
+                self.step_noise[:, i, CMD_LOSS_U] = rng.random(steps)
+            if beacon:
+                self.step_noise[:, i, BEACON_LOSS_U] = rng.random(steps)
+
+    def _noise(self, column: int | slice) -> np.ndarray:
+        """This step's draws of ``column`` for every slot (a finished episode still stepped
+        reuses its draws from the start)."""
+        return self.step_noise[self.steps % self.cfg.max_steps, np.arange(self.n), column]
+
+    def seen(self, rows: np.ndarray | None = None) -> Kinematics:
         """What the policy sees this step: the vehicle and the pad as observed
-        (``pad_observation``), as old as each slot's observation delay."""
+        (``pad_observation``), as old as each slot's observation delay; of every slot, or
+        of the slots ``rows`` only."""
         if not self.cfg.link_randomised:
             v = self.vehicle
-            return Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen(), self._heave_hist())
-        seen = np.einsum("hn,hknc->knc", self.obs_weights, self.seen_hist)
+            now = Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen(), None)
+            if rows is not None:
+                now = Kinematics(*(x[rows] for x in now[:-1]), None)
+            return now._replace(pad_heave_hist_m=self._heave_hist(rows))
+        sel = slice(None) if rows is None else rows
+        weights, hist = self.obs_weights[:, sel], self.seen_hist[:, :, sel]
+        seen = np.einsum("hn,hknc->knc", weights, hist)
         if self.cfg.accel_age_s[1] > 0:  # the acceleration older still
-            seen[2] = np.einsum("hn,hnc->nc", self.acc_weights, self.seen_hist[:, 2])
-        return Kinematics(*seen, self._heave_hist())
+            seen[2] = np.einsum("hn,hnc->nc", self.acc_weights[:, sel], hist[:, 2])
+        return Kinematics(*seen, self._heave_hist(rows))
 
-    def _heave_hist(self) -> np.ndarray | None:
-        """The pad's down position at each heave lag minus now ``(n, lags)``, as old as the observation."""
+    def _heave_hist(self, rows: np.ndarray | None = None) -> np.ndarray | None:
+        """The pad's down position at each heave lag minus now ``(n, lags)``, as old as the
+        observation (of the slots ``rows`` only, if given)."""
         if not self.heave_lags.size:
             return None
-        buf = self.heave_buf
+        buf = self.heave_buf if rows is None else self.heave_buf[:, rows]
         if not self.cfg.link_randomised:
             return (buf[self.heave_lags] - buf[0]).T
         h = np.arange(MAX_DELAY_STEPS + 1)
         diff = buf[h[:, None] + self.heave_lags] - buf[h][:, None, :]  # (delay, lag, n)
-        return np.einsum("hn,hkn->nk", self.obs_weights, diff)
+        weights = self.obs_weights if rows is None else self.obs_weights[:, rows]
+        return np.einsum("hn,hkn->nk", weights, diff)
 
     def _now(self) -> np.ndarray:
         """The newest entry of ``seen_hist``: vehicle p, v, a and the pad as observed, ``(6, n, 3)``."""
@@ -436,7 +472,7 @@ class LandingCore:
     def _gusts(self) -> np.ndarray:
         """This step's gust (first-order Gauss-Markov, the SITL's model), per slot."""
         dt, tau = self.cfg.dt_s, GUST_TAU_S
-        noise = np.array([rng.standard_normal(3) for rng in self.rngs])
+        noise = self._noise(GUST_NOISE)
         self.gust += -self.gust * dt / tau + self.gust_std[:, None] * np.sqrt(2 * dt / tau) * noise
         return self.gust
 
@@ -448,7 +484,7 @@ class LandingCore:
         self.cmd_hist[1:] = self.cmd_hist[:-1]
         self.cmd_hist[0] = accel_des
         if self.cfg.action_loss[1] > 0:
-            lost = np.array([rng.random() for rng in self.rngs]) < self.loss_p
+            lost = self._noise(CMD_LOSS_U) < self.loss_p
             self.cmd_hist[0, lost] = self.cmd_hist[1, lost]
         substeps = self.cfg.physics_substeps
         if substeps == 1:
@@ -481,7 +517,7 @@ class LandingCore:
             self.pad_vel_seen = vel
             self.pad_acc_filter.update(vel, self.cfg.dt_s)
             return
-        got = np.array([rng.random() for rng in self.rngs]) >= self.beacon_p
+        got = self._noise(BEACON_LOSS_U) >= self.beacon_p
         self.pad_acc_filter.update(vel, self.fix_age_s + self.cfg.dt_s, rows=got)
         self.pad_vel_seen = np.where(got[:, None], vel, self.pad_vel_seen)
         self.fix_pos[got] = self.pad.pos_ned_m[got]

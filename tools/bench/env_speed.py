@@ -7,6 +7,12 @@ one run so the ratios are measured side by side. Each figure is the median of
 ``--repeats`` timed blocks. Set ``--threads 1`` (default) to measure one core.
 
     python tools/bench/env_speed.py [--seconds 2] [--repeats 5] [--scenario paper-train]
+
+``--config training/configs/contact_tune.yaml`` benches the env a training config
+builds (its ``env`` block: ship mix, observation, link faults, gusts) instead of a bare
+scenario; ``--policy FILE`` flies a policy file instead of random actions, so episodes
+last as long as in training (random actions crash within seconds, and resets are dear).
+The policy's numpy forward pass is then inside the timing, for every size alike.
 """
 
 from __future__ import annotations
@@ -23,51 +29,66 @@ def _limit_threads(n: int) -> None:
         os.environ[var] = str(n)
 
 
-def bench_single(scenario: str, seconds: float, repeats: int) -> float:
-    import numpy as np
+def env_settings(scenario: str, config: str | None):
+    """The env's settings (an ``EnvConfig``): a training config's ``env`` block, or the bare scenario."""
+    if config is None:
+        from training.env import env_config
+
+        return env_config({"ship": scenario})
+    from training.train import load_train_config
+
+    return load_train_config(config).env
+
+
+def bench_single(settings, policy: str | None, seconds: float, repeats: int) -> float:
 
     from training.env import VSQPShipLandingEnv
 
-    env = VSQPShipLandingEnv(ship=scenario)
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, (4096, 3)).astype(np.float32)
+    env = VSQPShipLandingEnv(settings)
+    obs, _ = env.reset(seed=0)
+    act = _actor(policy, 1)
     rates = []
-    i = 0
     for _ in range(repeats):
         steps, t0 = 0, time.perf_counter()
         while time.perf_counter() - t0 < seconds:
             for _ in range(256):
-                _, _, term, trunc, _ = env.step(actions[i & 4095])
-                i += 1
+                obs, _, term, trunc, _ = env.step(act(obs[None])[0])
                 if term or trunc:
-                    env.reset()
+                    obs, _ = env.reset()
             steps += 256
         rates.append(steps / (time.perf_counter() - t0))
     return statistics.median(rates)
 
 
-def bench_vec(n: int, scenario: str, seconds: float, repeats: int) -> float:
-    import numpy as np
+def bench_vec(n: int, settings, policy: str | None, seconds: float, repeats: int) -> float:
+    from training.env import VSQPShipLandingVecEnv
 
-    from training.env import make_vec_env
-
-    env = make_vec_env(n, ship=scenario)
+    env = VSQPShipLandingVecEnv(n, settings)
     env.seed(0)
-    env.reset()
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, (64, n, 3)).astype(np.float32)
+    obs = env.reset()
+    act = _actor(policy, n)
     rates = []
-    i = 0
     for _ in range(repeats):
         steps, t0 = 0, time.perf_counter()
         while time.perf_counter() - t0 < seconds:
             for _ in range(16):
-                env.step(actions[i & 63])
-                i += 1
+                obs = env.step(act(obs))[0]
             steps += 16 * n
         rates.append(steps / (time.perf_counter() - t0))
     return statistics.median(rates)
+
+
+def _actor(policy: str | None, n: int):
+    """Actions ``(n, 3)`` from observations: the policy file's, or pre-drawn uniform ones."""
+    import numpy as np
+
+    if policy is not None:
+        from companion.policy import load_policy
+
+        return load_policy(policy).act
+    actions = np.random.default_rng(0).uniform(-1, 1, (64, n, 3)).astype(np.float32)
+    count = iter(range(1 << 62))
+    return lambda obs: actions[next(count) & 63]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,15 +98,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default="paper-train", help="ship scenario (training default)")
     parser.add_argument("--threads", type=int, default=1, help="BLAS/OpenMP threads")
     parser.add_argument("--sizes", default="1,64,1024", help="VecEnv sizes")
+    parser.add_argument("--config", help="bench the env block of this training config instead of --scenario")
+    parser.add_argument("--policy", help="fly this policy file instead of random actions")
     args = parser.parse_args(argv)
     _limit_threads(args.threads)
 
-    single = bench_single(args.scenario, args.seconds, args.repeats)
-    print(f"scenario {args.scenario}, random actions, median of {args.repeats} x {args.seconds:.1f} s blocks")
+    settings = env_settings(args.scenario, args.config)
+    single = bench_single(settings, args.policy, args.seconds, args.repeats)
+    what = f"config {args.config}" if args.config else f"scenario {args.scenario}"
+    acts = f"policy {args.policy}" if args.policy else "random actions"
+    print(f"{what}, {acts}, median of {args.repeats} x {args.seconds:.1f} s blocks")
     print(f"{'env':<24}{'steps/s':>14}{'x single':>10}")
     print(f"{'single gymnasium env':<24}{single:>14,.0f}{1.0:>10.1f}")
     for n in (int(s) for s in args.sizes.split(",")):
-        rate = bench_vec(n, args.scenario, args.seconds, args.repeats)
+        rate = bench_vec(n, settings, args.policy, args.seconds, args.repeats)
         print(f"{f'VecEnv N={n}':<24}{rate:>14,.0f}{rate / single:>10.1f}")
     return 0
 

@@ -12,6 +12,9 @@
 # that run: git show be098df:companion/policies/default.npz > runs/prev.npz, and resume from it):
 #   vsqp-train --config training/configs/contact_tune.yaml --resume runs/deckhistcmd2/policy.npz --out runs/contact_tune
 # Seeded: run twice, it gave the same weights.
+# Since 2026-12-17 each episode draws its gusts and lost commands at its reset (one draw per
+# episode instead of one per step, for speed): a rerun now flies other gusts and losses than
+# the run that made the shipped file, so it gives the same recipe, not the same weights.
 env:
   ship: [paper-train, 'seastate:2', 'seastate:3', 'seastate:4', 'seastate:5']
   observation: deckhistcmd26-v1
