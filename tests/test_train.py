@@ -385,3 +385,44 @@ def test_a_stage_changes_the_randomisation_and_the_evaluation_is_clean():
     staged = train.stage_env(cfg.env, cfg.run.stages[0])
     assert staged.obs_delay_s == (0.0, 0.1) and staged.reward == cfg.env.reward and staged.ship == cfg.env.ship
     assert staged.without_faults().obs_delay_s == (0.0, 0.0) and not staged.without_faults().disturbed
+
+
+def test_a_warm_start_teaches_the_actor_the_laws_commands_and_counts_its_critic_steps(tmp_path):
+    """run.warm_start: the fresh actor imitates pid-rel (its mean action close to the law's
+    on states it did not train on), the critic then learns alone, and the run says so."""
+    from companion.guidance import make_guidance
+    from companion.observation import accel_to_action
+    from companion.policy import load_policy
+    from training.env import LandingCore, env_config
+
+    run = {**TINY["run"], "warm_start": "pid-rel", "warm_start_steps": 4000, "warm_start_epochs": 40}
+    run.update(critic_warmup_steps=512, total_timesteps=512, stages=[])
+    cfg_path = tmp_path / "warm.yaml"
+    cfg_path.write_text(yaml.safe_dump({**TINY, "run": run}))
+    out = tmp_path / "run"
+    assert train.main(["--config", str(cfg_path), "--out", str(out), "--no-progress"]) == 0
+    summary = json.loads((out / "eval.json").read_text())
+    warm = summary["warm_start"]
+    assert warm["law"] == "pid-rel" and warm["env_steps"] == 4000 // 16 * 16
+    assert warm["loss_last"] < warm["loss_first"] / 3
+    assert summary["steps"] >= 512 + 512  # the critic's steps and PPO's
+    # on new episodes the file acts as the law does
+    core = LandingCore(32, env_config({"ship": "paper-train", "observation": "deck12-v1"}), seeds=range(500, 532))
+    core.reset_envs(np.arange(32))
+    law, policy = make_guidance("pid-rel", 32), load_policy(out / "policy.npz")
+    errors, spread = [], []
+    for _ in range(60):
+        want = accel_to_action(law.accel(core.seen(), core.cfg.dt_s))
+        got = policy.act(core.obs)
+        errors.append(got - want)
+        spread.append(want)
+        core.step(want)
+    errors, spread = np.concatenate(errors), np.concatenate(spread)
+    assert np.mean(errors**2) < 0.2 * np.var(spread, axis=0).sum()
+
+
+def test_a_warm_start_names_a_baseline_and_starts_fresh(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({**TINY, "run": {**TINY["run"], "warm_start": "ppo"}}))
+    assert train.main(["--config", str(bad), "--out", str(tmp_path / "r"), "--no-progress"]) == 2
+    assert "warm_start" in capsys.readouterr().err

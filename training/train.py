@@ -28,6 +28,11 @@ learns alone for ``run.critic_warmup_steps`` (the actor frozen) before both trai
 (:func:`from_policy_file`). A fresh clone can so fine-tune the shipped policy; with
 ``ppo.log_std_init`` -1 such a fine-tune fell into the hover trap, with -2 it held
 (``docs/training_log.md``).
+
+``run.warm_start: pid-rel`` starts a fresh run from an actor that imitates a baseline
+guidance law (behaviour cloning on ``run.warm_start_steps`` steps of the law flying the
+training env), then lets the critic learn alone as for a policy file, then PPO
+(:func:`warm_start`): a way round the hover trap that a random actor falls into.
 """
 
 from __future__ import annotations
@@ -135,7 +140,17 @@ class RunConfig:
     eval_scenarios: tuple[str, ...] = ("paper",)
     eval_seed: int = 1_000_000  # evaluation episodes never share seeds with training
     stages: tuple[Stage, ...] = ()  # curriculum after the first stage (see Stage)
-    critic_warmup_steps: int = 1_000_000  # resuming from a policy file: env steps the new critic learns alone
+    critic_warmup_steps: int = 1_000_000  # from a policy file or a warm start: env steps the new critic learns alone
+    # A fresh run's actor first imitates a guidance law (behaviour cloning; see warm_start):
+    warm_start: str | None = None  # the law: pid-rel or pid-abs (None: a random actor, as PPO starts)
+    warm_start_steps: int = 250_000  # env steps of the law's flying to imitate
+    warm_start_epochs: int = 20  # passes of the fit over them
+
+    def __post_init__(self) -> None:
+        from companion.guidance import BASELINES
+
+        if self.warm_start is not None and self.warm_start not in BASELINES:
+            raise ValueError(f"warm_start must be one of {', '.join(BASELINES)}, got {self.warm_start!r}")
 
 
 @dataclass(frozen=True)
@@ -350,6 +365,13 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
         if policy.log_std is not None:
             model.policy.log_std.copy_(torch.as_tensor(policy.log_std))
             print(f"exploring with the file's log_std {np.round(policy.log_std, 2).tolist()}")
+    _critic_warmup(model, cfg)
+    return model, vec
+
+
+def _critic_warmup(model, cfg: TrainConfig) -> None:
+    """Let a new critic learn alone, the actor frozen, for ``run.critic_warmup_steps``:
+    PPO's first updates with an untrained critic would wreck an actor that already flies."""
     frozen = [param for lin in _actor_linears(model) for param in lin.parameters()] + [model.policy.log_std]
     if cfg.run.critic_warmup_steps > 0:
         for param in frozen:
@@ -357,7 +379,58 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
         model.learn(total_timesteps=cfg.run.critic_warmup_steps, tb_log_name="critic_warmup")
         for param in frozen:
             param.requires_grad_(True)
-    return model, vec
+
+
+WARM_START_BATCH = 4096
+WARM_START_LR = 1e-3
+
+
+def warm_start(model, vec, cfg: TrainConfig) -> dict[str, Any]:
+    """Behaviour cloning: fit a fresh actor's mean action to a guidance law's commands
+    (``run.warm_start``, e.g. ``pid-rel``) on ``run.warm_start_steps`` env steps of the
+    law flying the training env, then let the critic learn alone (``_critic_warmup``).
+
+    From a random actor PPO on the landing task tends to settle into hovering: crashes
+    cost at once, a hover that times out costs little the critic can see (FINDINGS.md,
+    docs/training_log.md). An actor that already lands, however roughly, starts PPO on
+    the far side of that trap. The law's flying also seeds the observation normalisation.
+    Returns what was done: the law, the steps, the fit's first and last loss."""
+    import torch
+
+    from companion.guidance import make_guidance
+    from companion.observation import accel_to_action
+
+    run = cfg.run
+    core = vec.venv.core
+    law = make_guidance(run.warm_start, core.n)
+    vec.reset()
+    law.reset(slice(None))
+    raw, target = [], []
+    for _ in range(max(run.warm_start_steps // core.n, 1)):
+        action = accel_to_action(law.accel(core.seen(), cfg.env.dt_s)).astype(np.float32)
+        raw.append(vec.get_original_obs().copy())
+        target.append(action)
+        _, _, done, _ = vec.step(action)
+        law.reset(np.flatnonzero(done))
+    x = torch.as_tensor(vec.normalize_obs(np.concatenate(raw)), dtype=torch.float32)
+    y = torch.as_tensor(np.concatenate(target))
+    params = [param for lin in _actor_linears(model) for param in lin.parameters()]
+    optimiser = torch.optim.Adam(params, lr=WARM_START_LR)
+    order = torch.Generator().manual_seed(run.seed)
+    losses = []
+    for _ in range(run.warm_start_epochs):
+        total = 0.0
+        for batch in torch.randperm(len(x), generator=order).split(WARM_START_BATCH):
+            mean = model.policy.get_distribution(x[batch]).distribution.mean
+            loss = ((mean - y[batch]) ** 2).mean()
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            total += float(loss.detach()) * len(batch)
+        losses.append(total / len(x))
+    print(f"warm start: imitates {run.warm_start} on {len(x):,} steps, loss {losses[0]:.4f} -> {losses[-1]:.4f}")
+    _critic_warmup(model, cfg)
+    return {"law": run.warm_start, "env_steps": len(x), "loss_first": losses[0], "loss_last": losses[-1]}
 
 
 def _embed(new, old) -> None:
@@ -462,6 +535,11 @@ def run(
     else:
         vec = _new_normalisation(venv, ppo)
         model = _new_model(vec, cfg, out)
+    warm = None
+    if cfg.run.warm_start is not None:
+        if resume is not None:
+            raise ConfigError(f"run.warm_start ({cfg.run.warm_start}) starts a fresh actor; it cannot resume {resume}")
+        warm = warm_start(model, vec, cfg)
     callbacks = []
     if cfg.run.checkpoint_every:
         callbacks.append(
@@ -476,7 +554,7 @@ def run(
         total_timesteps=cfg.run.total_timesteps,
         callback=callbacks,
         progress_bar=progress_bar,
-        reset_num_timesteps=resume is None,
+        reset_num_timesteps=resume is None and warm is None,  # a warm start's critic steps count
         tb_log_name="ppo",
     )
     for i, stage in enumerate(cfg.run.stages):
@@ -501,6 +579,7 @@ def run(
         "wall_s": wall_s,
         "steps_per_s": steps / wall_s if wall_s > 0 else None,
         "config_digest": cfg.digest(),
+        "warm_start": warm,  # the imitation's own env steps are not in steps_this_run
         "evaluations": evaluations,
     }
     write_json_atomic(out / "eval.json", summary)
