@@ -310,8 +310,8 @@ class LandingCore:
         self.gust = np.zeros((self.n, 3))
         # Each episode's per-step draws, made at its reset from the slot's generator (one draw
         # per episode, not one per slot and step): gust normals (3), the command's loss and
-        # the beacon fix's loss uniforms. Zero where the episode drew none (gust_std,
-        # loss_p and beacon_p are zero there too).
+        # the beacon fix's loss uniforms. Where an episode drew none, its gust_std, loss_p
+        # and beacon_p are zero, so nothing reads what is left there.
         self.step_noise = np.zeros((cfg.max_steps, self.n, NOISE_COLUMNS))
         # Pad kinematics at the slots' current times (for guidance laws and logging).
         self.pad = PadState(np.zeros((self.n, 3)), np.zeros((self.n, 3)), np.zeros((self.n, 3)))
@@ -413,9 +413,9 @@ class LandingCore:
         its start's: only the columns the config uses, so an undisturbed episode draws none."""
         cfg, steps = self.cfg, self.cfg.max_steps
         gusts, loss, beacon = cfg.gust_m_s2[1] > 0, cfg.action_loss[1] > 0, cfg.beacon_loss[1] > 0
-        self.step_noise[:, index] = 0.0
         if not (gusts or loss or beacon):
-            return
+            return  # nothing reads them (gust_std, loss_p and beacon_p are zero): the table stays untouched
+        self.step_noise[:, index] = 0.0
         for i in index:
             rng = self.rngs[i]
             if gusts:
