@@ -426,3 +426,11 @@ def test_a_warm_start_names_a_baseline_and_starts_fresh(tmp_path, capsys):
     bad.write_text(yaml.safe_dump({**TINY, "run": {**TINY["run"], "warm_start": "ppo"}}))
     assert train.main(["--config", str(bad), "--out", str(tmp_path / "r"), "--no-progress"]) == 2
     assert "warm_start" in capsys.readouterr().err
+
+
+def test_a_warm_start_with_resume_is_refused_before_anything_is_loaded(tmp_path, capsys):
+    cfg = tmp_path / "warm.yaml"
+    cfg.write_text(yaml.safe_dump({**TINY, "run": {**TINY["run"], "warm_start": "pid-rel"}}))
+    args = ["--config", str(cfg), "--out", str(tmp_path / "r"), "--resume", str(tmp_path / "none.zip"), "--no-progress"]
+    assert train.main(args) == 2
+    assert "cannot resume" in capsys.readouterr().err

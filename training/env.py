@@ -434,13 +434,11 @@ class LandingCore:
         """What the policy sees this step: the vehicle and the pad as observed
         (``pad_observation``), as old as each slot's observation delay; of every slot, or
         of the slots ``rows`` only."""
+        sel = slice(None) if rows is None else rows
         if not self.cfg.link_randomised:
             v = self.vehicle
-            now = Kinematics(v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen(), None)
-            if rows is not None:
-                now = Kinematics(*(x[rows] for x in now[:-1]), None)
-            return now._replace(pad_heave_hist_m=self._heave_hist(rows))
-        sel = slice(None) if rows is None else rows
+            now = (v.pos_ned_m, v.vel_ned_m_s, v.accel_ned_m_s2, *self.pad_seen())
+            return Kinematics(*(x[sel] for x in now), self._heave_hist(rows))
         weights, hist = self.obs_weights[:, sel], self.seen_hist[:, :, sel]
         seen = np.einsum("hn,hknc->knc", weights, hist)
         if self.cfg.accel_age_s[1] > 0:  # the acceleration older still
@@ -452,13 +450,13 @@ class LandingCore:
         observation (of the slots ``rows`` only, if given)."""
         if not self.heave_lags.size:
             return None
-        buf = self.heave_buf if rows is None else self.heave_buf[:, rows]
+        sel = slice(None) if rows is None else rows
+        buf = self.heave_buf[:, sel]
         if not self.cfg.link_randomised:
             return (buf[self.heave_lags] - buf[0]).T
         h = np.arange(MAX_DELAY_STEPS + 1)
         diff = buf[h[:, None] + self.heave_lags] - buf[h][:, None, :]  # (delay, lag, n)
-        weights = self.obs_weights if rows is None else self.obs_weights[:, rows]
-        return np.einsum("hn,hkn->nk", weights, diff)
+        return np.einsum("hn,hkn->nk", self.obs_weights[:, sel], diff)
 
     def _now(self) -> np.ndarray:
         """The newest entry of ``seen_hist``: vehicle p, v, a and the pad as observed, ``(6, n, 3)``."""

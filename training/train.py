@@ -506,6 +506,8 @@ def run(
 
     from training.evaluate import format_summary
 
+    if cfg.run.warm_start is not None and resume is not None:
+        raise ConfigError(f"run.warm_start ({cfg.run.warm_start}) starts a fresh actor; it cannot resume {resume}")
     torch.set_num_threads(cfg.run.torch_threads)
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
@@ -535,11 +537,7 @@ def run(
     else:
         vec = _new_normalisation(venv, ppo)
         model = _new_model(vec, cfg, out)
-    warm = None
-    if cfg.run.warm_start is not None:
-        if resume is not None:
-            raise ConfigError(f"run.warm_start ({cfg.run.warm_start}) starts a fresh actor; it cannot resume {resume}")
-        warm = warm_start(model, vec, cfg)
+    warm = warm_start(model, vec, cfg) if cfg.run.warm_start is not None else None
     callbacks = []
     if cfg.run.checkpoint_every:
         callbacks.append(

@@ -18,6 +18,7 @@ The policy's numpy forward pass is then inside the timing, for every size alike.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import statistics
 import sys
@@ -87,7 +88,7 @@ def _actor(policy: str | None, n: int):
 
         return load_policy(policy).act
     actions = np.random.default_rng(0).uniform(-1, 1, (64, n, 3)).astype(np.float32)
-    count = iter(range(1 << 62))
+    count = itertools.count()
     return lambda obs: actions[next(count) & 63]
 
 
