@@ -395,7 +395,10 @@ class Companion:
             self.recent_samples.append(sample)
             return
         on_ground = self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
-        if self.supervisor.phase == Phase.LANDING and (height <= 0.0 or on_ground) and self.touchdown is None:
+        # a pad extrapolated over a beacon outage is no contact: only the autopilot's word then
+        pad_seen = self.ship.age_s(now_s) <= self.supervisor.limits.ship_stale_near_deck_s
+        contact = (height <= 0.0 and pad_seen) or on_ground
+        if self.supervisor.phase == Phase.LANDING and contact and self.touchdown is None:
             self.touchdown = self._touchdown_from(self.recent_samples[-1] if self.recent_samples else sample)
         self.recent_samples.append(sample)
         while now_s - self.recent_samples[0]["t"] > self.IMPACT_WINDOW_S:
@@ -689,16 +692,18 @@ class Companion:
         """The hold on stale data, as a velocity target (NED) for the autopilot's own loop:
         it flies it on its own fresh state, whatever the companion still sees. Horizontally
         it follows the pad's last known velocity (zero with no fix); vertically it stops,
-        and within ``clearance_m`` of the pad's last fix it climbs at HOLD_CLIMB_M_S plus
-        the deck's rise at that fix, so a heaving deck cannot rise into it. The climb-out
-        flies it with CLIMB_OUT_HEIGHT_M."""
+        and within ``clearance_m`` of the highest the deck has been in the beacon's last
+        30 s (``ShipEstimator.deck_top_d_m``) it climbs at HOLD_CLIMB_M_S plus the deck's
+        rise at the last fix, so a heaving deck cannot rise into it. The climb-out flies it
+        with CLIMB_OUT_HEIGHT_M."""
         target = np.zeros(3)
         last_pad = self.ship.last
         if last_pad is None:
             return target
         target[:2] = self._follow_xy(last_pad)
         vehicle_d = k.vehicle_pos_ned_m[0, 2] if k is not None else self.vehicle.pos[2]
-        if not math.isfinite(vehicle_d) or last_pad.pos_ned_m[2] - vehicle_d < clearance_m:
+        top_d = min(float(last_pad.pos_ned_m[2]), self.ship.deck_top_d_m())  # the deck's recent highest
+        if not math.isfinite(vehicle_d) or top_d - vehicle_d < clearance_m:
             rise = max(0.0, -float(last_pad.vel_ned_m_s[2]))
             target[2] = -min(self.HOLD_CLIMB_M_S + rise, self.HOLD_MAX_CLIMB_M_S)
         return target

@@ -516,6 +516,7 @@ class ShipEstimator:
         self.acc_filter = PadAccelFilter((1, 3))
         self._off_track: list[Kinematic] = []
         self._heave: deque[tuple[float, float]] = deque()  # (t_s, down position) of the track's fixes
+        self._top: deque[tuple[float, float]] = deque()  # the same over DECK_TOP_KEEP_S, for deck_top_d_m
 
     def set_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> bool:
         if not finite(lat_deg, lon_deg, alt_m) or abs(lat_deg) > 90 or abs(lon_deg) > 180:
@@ -552,13 +553,25 @@ class ShipEstimator:
         if self.last is None:
             self.acc_filter.reset(slice(None), vel[None, :])
             self._heave.clear()
+            self._top.clear()
         else:
             acc = self.acc_filter.update(vel[None, :], dt)[0].copy()
         self.last = Kinematic(t_s, pos, vel, acc)
         self._heave.append((t_s, float(pos[2])))
         while self._heave[0][0] < t_s - self.HEAVE_KEEP_S:
             self._heave.popleft()
+        self._top.append((t_s, float(pos[2])))
+        while self._top[0][0] < t_s - self.DECK_TOP_KEEP_S:
+            self._top.popleft()
         return True
+
+    DECK_TOP_KEEP_S = 30.0  # longer than a deck period (4-20 s): a crest is among the fixes
+
+    def deck_top_d_m(self) -> float | None:
+        """The highest the pad has been (its least down position) over the track's fixes of
+        the last DECK_TOP_KEEP_S: where a hold must stay clear of, not the last fix (a hold
+        2 m over a fix in the trough had a 2 m heave rise into it). None before a fix."""
+        return min(d for _, d in self._top) if self._top else None
 
     HEAVE_KEEP_S = max(HEAVE_LAGS_S) + 1.0  # fixes kept for the heave history
 

@@ -22,8 +22,17 @@ Watchdogs, checked every guidance tick (vehicle time):
   fresh state, so it works with the companion's view of the vehicle stale too): move
   with the pad's last known horizontal velocity, and within 2 m of the pad's last fix
   climb away (the issue's "zero relative acceleration" would keep a descent going
-  towards a deck no longer seen). Still stale ``abort_after_s`` later: **abort** (climb,
-  hand back).
+  towards a deck no longer seen). The vehicle's state still stale ``abort_after_s`` (2 s)
+  later, or the beacon ``ship_abort_after_s`` (15 s) later: **abort** (climb, hand back).
+  The hold keeps the vehicle clear of the deck on the autopilot's own loop, so a beacon
+  outage can be waited out; the companion blind to its own vehicle cannot wait long.
+- a beacon outage in the landing phase ends in a **hold** until the beacon has been
+  fresh again for ``resume_after_s`` (4.5 s), then the landing resumes from where the
+  hold left the vehicle. The wait refills the deck's 4 s heave history
+  (``companion.observation.HEAVE_LAGS_S``) and the pad-acceleration filter from real
+  fixes: straight after the outage they hold a line drawn across the gap. Before
+  2026-12-17 the abort came 2 s into any outage and every 3 s and 10 s beacon dropout
+  of the fault matrix ended in one.
 - non-finite observation or action: **abort** at once.
 - outside the geofence (``fence_radius_m`` from the pad, ``fence_height_m`` above it) or
   longer than ``time_limit_s`` in the landing phase: **abort**.
@@ -67,7 +76,9 @@ class Limits:
     near_deck_m: float = 2.0
     vehicle_stale_near_deck_s: float = 0.3  # six LOCAL_POSITION_NED at 20 Hz
     ship_stale_near_deck_s: float = 0.45
-    abort_after_s: float = 2.0
+    abort_after_s: float = 2.0  # the vehicle's own state lost this long: abort
+    ship_abort_after_s: float = 15.0  # the beacon lost this long: abort (the hold waits it out until then)
+    resume_after_s: float = 4.5  # after a beacon outage in the landing: fresh this long before the law flies again
     fence_radius_m: float = 8.0
     fence_height_m: float = 30.0
     time_limit_s: float = 60.0
@@ -91,7 +102,10 @@ class Supervisor:
         self.approach_floor_m = approach_height_m - self.limits.approach_max_drop_m
         self.phase = Phase.GATES
         self.ours = "GUIDED"  # the autopilot's mode the companion flies in (PX4: OFFBOARD)
-        self.stale_since_s: float | None = None
+        self.vehicle_stale_since_s: float | None = None
+        self.ship_stale_since_s: float | None = None
+        # when a beacon outage in the landing ended (inf: not yet); None: none to recover from
+        self.ship_back_since_s: float | None = None
         self.phase_since_s: float | None = None  # vehicle time the phase began
         self.events: dict[str, int] = {
             "hold": 0,
@@ -109,6 +123,15 @@ class Supervisor:
     def enter(self, phase: Phase, now_s: float) -> None:
         self.phase = phase
         self.phase_since_s = now_s
+
+    def _since(self, since_s: float | None, stale: bool, now_s: float, event: str) -> float | None:
+        """A stale timer: when this spell of staleness began (counted once), None when fresh."""
+        if not stale:
+            return None
+        if since_s is None:
+            self.events[event] += 1
+            return now_s
+        return since_s
 
     def stale_limits(self, rel_pos_ned_m=None) -> tuple[float, float]:
         """The vehicle's and the beacon's stale limits at this height over the pad
@@ -135,22 +158,24 @@ class Supervisor:
             self.events["non_finite"] += 1
             self.events["abort"] += 1
             return Check(Verdict.ABORT, "non-finite observation or action")
-        stale = []
         vehicle_limit, ship_limit = self.stale_limits(rel_pos_ned_m)
-        if not vehicle_age_s <= vehicle_limit:
-            stale.append(f"vehicle state {vehicle_age_s:.2f} s old")
-        if not ship_age_s <= ship_limit:
-            stale.append(f"ship beacon {ship_age_s:.2f} s old")
+        vehicle_stale = not vehicle_age_s <= vehicle_limit  # NaN ages are stale
+        ship_stale = not ship_age_s <= ship_limit
+        stale = [f"vehicle state {vehicle_age_s:.2f} s old"] * vehicle_stale
+        stale += [f"ship beacon {ship_age_s:.2f} s old"] * ship_stale
+        self.vehicle_stale_since_s = self._since(self.vehicle_stale_since_s, vehicle_stale, now_s, "stale_vehicle")
+        self.ship_stale_since_s = self._since(self.ship_stale_since_s, ship_stale, now_s, "stale_ship")
         if stale:
-            if self.stale_since_s is None:
-                self.stale_since_s = now_s
-                self.events["stale_vehicle" if "vehicle" in stale[0] else "stale_ship"] += 1
-            if now_s - self.stale_since_s >= lim.abort_after_s:
+            if ship_stale and self.phase == Phase.LANDING:
+                self.ship_back_since_s = math.inf  # an outage to recover from, not over yet
+            lost_too_long = (vehicle_stale and now_s - self.vehicle_stale_since_s >= lim.abort_after_s) or (
+                ship_stale and now_s - self.ship_stale_since_s >= lim.ship_abort_after_s
+            )
+            if lost_too_long:
                 self.events["abort"] += 1
                 return Check(Verdict.ABORT, "; ".join(stale))
             self.events["hold"] += 1
             return Check(Verdict.HOLD, "; ".join(stale))
-        self.stale_since_s = None
         if rel_pos_ned_m is not None:
             horizontal = math.hypot(rel_pos_ned_m[0], rel_pos_ned_m[1])
             height = -rel_pos_ned_m[2]
@@ -158,6 +183,13 @@ class Supervisor:
                 self.events["geofence"] += 1
                 self.events["abort"] += 1
                 return Check(Verdict.ABORT, f"geofence: {horizontal:.1f} m off, {height:.1f} m up")
+        if self.ship_back_since_s is not None:
+            self.ship_back_since_s = min(self.ship_back_since_s, now_s)
+            back_s = now_s - self.ship_back_since_s
+            if back_s < lim.resume_after_s and self.phase == Phase.LANDING:
+                self.events["hold"] += 1
+                return Check(Verdict.HOLD, f"ship beacon back: resuming in {lim.resume_after_s - back_s:.1f} s")
+            self.ship_back_since_s = None
         if self.phase == Phase.APPROACH:
             if rel_pos_ned_m is not None and -rel_pos_ned_m[2] < self.approach_floor_m:
                 self.events["approach"] += 1

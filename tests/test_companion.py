@@ -13,7 +13,7 @@ from companion.estimator import GRAVITY_M_S2
 from companion.flavour import COPTER_MODES
 from companion.guidance import PidRel, PpoGuidance
 from companion.policy import Policy
-from companion.supervisor import Phase, Verdict
+from companion.supervisor import Limits, Phase, Verdict
 from sitl.autopilot import body_from_ned
 from training.env import EnvConfig, LandingCore
 from vsqp_common.px4_modes import px4_custom_mode
@@ -289,7 +289,7 @@ def test_on_px4_takeoff_is_refused_and_an_abort_hands_back_in_px4s_hold():
     world.start()
     world.run(3.0)
     world.ship_alive = False  # the beacon goes silent: hold, then abort and hand back
-    world.run(8.0)
+    world.run(Limits().ship_abort_after_s + 2.0)
     assert comp.outcome == "aborted"
     _, main, sub = mavutil.px4_map["LOITER"]  # AUTO.LOITER, PX4's hold
     assert (out.modes[-1], out.sub_modes[-1]) == (main, sub)
@@ -336,26 +336,55 @@ def test_gate_timeout_names_what_is_missing():
     assert not out.setpoints
 
 
-def test_stale_beacon_holds_then_aborts_and_hands_back():
+def descending():
+    """A companion 3 s into its landing over the test's world, and its outputs."""
     comp, out = make()
     world = World(comp)
     world.start()
     world.run(3.0)
     assert comp.supervisor.phase == Phase.LANDING
+    return comp, out, world
+
+
+def test_stale_beacon_holds_then_aborts_and_hands_back():
+    comp, out, world = descending()
     world.ship_alive = False
     world.run(1.7)  # past the 0.6 s limit: hold
     assert any("Hold" in t for t in out.texts) and comp.outcome is None
+    world.run(Limits().ship_abort_after_s - 2.5)  # the hold waits for the beacon
+    assert comp.outcome is None and comp.supervisor.phase == Phase.LANDING
     world.run(2.5)  # still stale: abort
-    assert comp.outcome == "aborted"
+    assert comp.outcome == "aborted" and "ship beacon" in comp.reason
     assert out.modes[-1] == 5  # LOITER
     assert comp.summary()["safety_events"]["hold"] > 0
+
+
+def test_a_beacon_outage_holds_then_resumes_the_landing_once_the_deck_is_seen_again():
+    """A 3 s beacon outage mid-descent: a hold (a velocity target, never an acceleration
+    from the law), the beacon back, still a hold for ``resume_after_s`` (the deck's heave
+    history refilled from real fixes), then the law flies the landing again."""
+    comp, out, world = descending()
+    world.ship_alive = False
+    world.run(3.0)
+    n_setpoints, n_velocities = len(out.setpoints), len(out.velocities)
+    assert any("Hold: ship beacon" in t for t in out.texts) and comp.outcome is None
+    world.ship_alive = True
+    back = world.t
+    resume_after_s = Limits().resume_after_s
+    while len(out.setpoints) == n_setpoints and world.t - back < resume_after_s + 2.0:
+        world.step()
+    assert comp.outcome is None and comp.supervisor.phase == Phase.LANDING
+    assert world.t - back == pytest.approx(resume_after_s, abs=0.2)  # the law again once the wait is over
+    assert len(out.velocities) > n_velocities + 10 * (resume_after_s - 1.0)  # holding meanwhile
+    assert any("resuming in" in t for t in out.texts)
+    assert comp.supervisor.events["abort"] == 0
 
 
 def abort_near_the_deck(pilot_takes_over=False, vehicle_silent=False, struck_by_deck=False):
     """A landing that runs past the time limit 0.4 m over the pad: the abort must climb
     clear of the deck before it hands back (the autopilot's LOITER holds height over the
     sea, and a heaving deck rises into it). The test's vehicle flies the velocity targets."""
-    from companion.supervisor import Limits
+
 
     comp, out = make(approach_height_m=0.4, limits=Limits(time_limit_s=2.0))
     world = World(comp, veh_pos=(0.0, 0.0, -0.4))
@@ -794,6 +823,39 @@ def test_hold_is_a_velocity_target_that_stops_or_climbs_away_from_the_deck():
     assert all(np.all(np.isfinite(v)) for _, v in out2.velocities)
 
 
+def test_a_hold_keeps_clear_of_the_decks_recent_top_not_of_its_last_fix():
+    """The beacon goes silent with the deck in its trough, 2 m below where it was 6 s
+    before: a vehicle 3 m over the last fix is only 1 m over the crest the deck comes
+    back to, so the hold climbs."""
+    comp, out = make(approach_height_m=3.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -3.0))
+    world.start()
+    world.run(2.0)
+    world.pad[0] = np.array([0.0, 0.0, 2.0])  # the trough
+    world.veh[0] = np.array([0.0, 0.0, -1.0])
+    world.run(1.0)
+    assert comp.ship.last.pos_ned_m[2] == pytest.approx(2.0, abs=0.01)
+    assert comp.ship.deck_top_d_m() == pytest.approx(0.0, abs=0.01)
+    world.ship_alive = False
+    world.run(1.0)
+    assert comp.supervisor.events["hold"] > 0 and out.velocities
+    assert out.velocities[-1][1][2] <= -Companion.HOLD_CLIMB_M_S  # up: the old hold, 3 m over the fix, stopped
+
+
+def test_a_long_beacon_outage_over_a_rising_deck_is_not_taken_for_a_contact():
+    """The last fix has the deck rising at 0.5 m/s: extrapolated over a 10 s outage the
+    pad would be 5 m up, through the vehicle. Without a fresh beacon only the autopilot's
+    word is a touchdown: the companion holds on."""
+    comp, out, world = descending()
+    world.veh[0] = np.array([0.0, 0.0, -4.0])
+    world.pad[1] = np.array([0.0, 0.0, -0.5])
+    world.run(0.5)
+    world.ship_alive = False
+    world.run(10.0)
+    assert comp.touchdown is None and comp.outcome is None and comp.supervisor.phase == Phase.LANDING
+    assert comp.supervisor.events["abort"] == 0
+
+
 def test_guid_timeout_is_set_until_the_autopilot_confirms_it():
     comp, out = make()
     world = World(comp)
@@ -894,7 +956,7 @@ def test_the_command_line_refuses_an_unknown_hand_back_mode_before_connecting(ca
 
 
 def test_stale_limits_tighten_near_the_deck():
-    from companion.supervisor import Limits, Supervisor
+    from companion.supervisor import Supervisor
 
     sup = Supervisor(Limits())
     sup.enter(Phase.LANDING, 0.0)
@@ -903,7 +965,32 @@ def test_stale_limits_tighten_near_the_deck():
     assert sup.check(1.1, 0.4, 0.1, True, near).verdict == Verdict.HOLD  # 0.4 s > 0.3 s near the deck
     assert sup.check(1.2, 0.1, 0.5, True, far).verdict == Verdict.OK
     assert sup.check(1.3, 0.1, 0.5, True, near).verdict == Verdict.HOLD  # 0.5 s > 0.45 s
-    assert sup.check(1.4, 0.1, 0.1, True, near).verdict == Verdict.OK
+    back = sup.check(1.4, 0.1, 0.1, True, near)  # fresh again: the deck's history refills first
+    assert back.verdict == Verdict.HOLD and "resuming" in back.reason
+    assert sup.check(1.4 + Limits().resume_after_s - 0.1, 0.1, 0.1, True, near).verdict == Verdict.HOLD
+    assert sup.check(1.4 + Limits().resume_after_s, 0.1, 0.1, True, near).verdict == Verdict.OK
+
+
+def test_the_vehicle_lost_aborts_sooner_than_the_beacon_lost():
+    """The hold waits out a beacon outage for ``ship_abort_after_s``; blind to its own
+    vehicle the companion aborts after ``abort_after_s``, whenever the beacon went."""
+    from companion.supervisor import Supervisor
+
+    lim = Limits()
+    sup = Supervisor(lim)
+    sup.enter(Phase.LANDING, 0.0)
+    far = np.array([0.0, 0.0, -5.0])
+    assert sup.check(1.0, 0.1, 1.0, True, far).verdict == Verdict.HOLD
+    assert sup.check(1.0 + lim.ship_abort_after_s - 0.1, 0.1, 9.0, True, far).verdict == Verdict.HOLD
+    lost = sup.check(1.0 + lim.ship_abort_after_s, 0.1, 9.0, True, far)
+    assert lost.verdict == Verdict.ABORT and "ship beacon" in lost.reason
+    sup = Supervisor(lim)
+    sup.enter(Phase.LANDING, 0.0)
+    assert sup.check(1.0, 0.1, 1.0, True, far).verdict == Verdict.HOLD  # the beacon first
+    assert sup.check(5.0, 1.0, 5.0, True, far).verdict == Verdict.HOLD  # then the vehicle: its own 2 s
+    assert sup.check(5.0 + lim.abort_after_s - 0.1, 3.0, 7.0, True, far).verdict == Verdict.HOLD
+    assert sup.check(5.0 + lim.abort_after_s, 3.0, 7.0, True, far).verdict == Verdict.ABORT
+    assert sup.events["stale_vehicle"] == 1 and sup.events["stale_ship"] == 1
 
 
 def test_ship_prediction_stops_extrapolating_the_acceleration():
@@ -941,7 +1028,7 @@ def test_heave_history_from_few_fixes_and_after_a_track_reset():
 
 
 def test_approach_floor_and_time_limit_abort():
-    from companion.supervisor import Limits, Supervisor
+    from companion.supervisor import Supervisor
 
     sup = Supervisor(Limits())
     sup.enter(Phase.APPROACH, 0.0)

@@ -186,6 +186,19 @@ def test_beacon_loss_mid_descent_holds_then_aborts(flight):
     assert vehicle_mode_becomes(f.gcs, 5)  # handed back: LOITER
 
 
+def test_a_short_beacon_loss_mid_descent_holds_then_lands(flight):
+    """A 3 s beacon outage: the companion holds, waits for the deck's history to refill,
+    and then lands (the fault matrix's 3 s dropouts all ended in an abort before)."""
+    f = flight(("--speedup", "5", "--ship", "paper"), ("--guidance", "pid-rel"))
+    assert f.wait_text("Companion: landing") is not None
+    f.gcs.mav.param_set_send(1, 1, b"SIM_BCN_MUTE", 3.0, mavlink.MAV_PARAM_TYPE_REAL32)
+    assert f.wait_text("Hold: ship beacon", 30) is not None
+    assert f.wait_text("Hold: ship beacon back", 30) is not None
+    rc, s, out = f.finish()
+    assert s["outcome"] in ("landed", "crashed"), (s, out)
+    assert s["safety_events"]["hold"] > 0 and s["safety_events"]["abort"] == 0
+
+
 @pytest.mark.parametrize("who", ["pilot", "engage"])
 def test_landing_on_a_px4_autopilot(flight, who):
     """The same companion against the SITL speaking PX4 (``--autopilot px4``): it finds the
