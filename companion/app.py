@@ -18,6 +18,7 @@ OFFBOARD) until the pilot switches.
 from __future__ import annotations
 
 import math
+import re
 from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
@@ -172,6 +173,7 @@ class Companion:
         self.law = law
         self.out = out
         self.log = log or (lambda text: None)
+        self._hold_said: tuple[str, float] | None = None  # the cause of the hold last told, and when
         self.trace = trace or (lambda row: None)  # each guidance step: what the law saw and sent
         self.clock = VehicleClock()
         self.vehicle = VehicleEstimator(InnerLoopModel() if cfg.accel_model else None)
@@ -655,9 +657,10 @@ class Companion:
             self._abort(now, check.reason)
             return
         if check.verdict == Verdict.HOLD:
-            self._say(mavlink.MAV_SEVERITY_WARNING, f"Hold: {check.reason}")
+            self._say_hold(check.reason, now)
             self._send_velocity(self.hold_velocity(k), now)
             return
+        self._hold_said = None
         assert k is not None
         if phase == Phase.TAKEOFF:
             self._takeoff_tick(now, k)
@@ -962,6 +965,17 @@ class Companion:
         self.counts[counter] += 1
         self.commanding = True
         return True
+
+    HOLD_TEXT_PERIOD_S = 1.0  # a hold's STATUSTEXT: when its cause changes, else once a second
+
+    def _say_hold(self, reason: str, now_s: float) -> None:
+        """Tell the ground station of a hold, not at the 10 Hz it is commanded: when it
+        begins or its cause changes (its numbers aside), else once every HOLD_TEXT_PERIOD_S."""
+        cause = re.sub(r"\d+(\.\d+)?", "#", reason)
+        said = self._hold_said
+        if said is None or said[0] != cause or now_s - said[1] >= self.HOLD_TEXT_PERIOD_S:
+            self._say(mavlink.MAV_SEVERITY_WARNING, f"Hold: {reason}")
+            self._hold_said = (cause, now_s)
 
     def _say(self, severity: int, text: str) -> None:
         self.out.status(severity, text[:50])

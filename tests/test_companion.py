@@ -378,6 +378,9 @@ def test_a_beacon_outage_holds_then_resumes_the_landing_once_the_deck_is_seen_ag
     assert len(out.velocities) > n_velocities + 10 * (resume_after_s - 1.0)  # holding meanwhile
     assert any("resuming in" in t for t in out.texts)
     assert comp.supervisor.events["abort"] == 0
+    # told when the hold began, when its cause changed and once a second: not at 10 Hz
+    holds_told = [t for t in out.texts if t.startswith("Hold")]
+    assert comp.supervisor.events["hold"] > 60 and 8 <= len(holds_told) <= 12
 
 
 def abort_near_the_deck(pilot_takes_over=False, vehicle_silent=False, struck_by_deck=False):
