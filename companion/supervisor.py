@@ -26,11 +26,13 @@ Watchdogs, checked every guidance tick (vehicle time):
   later, or the beacon ``ship_abort_after_s`` (15 s) later: **abort** (climb, hand back).
   The hold keeps the vehicle clear of the deck on the autopilot's own loop, so a beacon
   outage can be waited out; the companion blind to its own vehicle cannot wait long.
-- a beacon outage in the landing phase ends in a **hold** until the beacon has been
-  fresh again for ``resume_after_s`` (4.5 s), then the landing resumes from where the
-  hold left the vehicle. The wait refills the deck's 4 s heave history
-  (``companion.observation.HEAVE_LAGS_S``) and the pad-acceleration filter from real
-  fixes: straight after the outage they hold a line drawn across the gap. Before
+- a beacon outage in the landing phase that stayed stale ``resume_wait_outage_s`` (1 s)
+  or more ends in a **hold** until the beacon has been fresh again for ``resume_after_s``
+  (4.5 s), then the landing resumes from where the hold left the vehicle (a shorter
+  spell, the few lost fixes of a lossy link, resumes at once, as before). The wait
+  refills the deck's 4 s heave history (``companion.observation.HEAVE_LAGS_S``) and the
+  pad-acceleration filter from real fixes: straight after the outage they hold a line
+  drawn across the gap. Before
   2026-12-17 the abort came 2 s into any outage and every 3 s and 10 s beacon dropout
   of the fault matrix ended in one.
 - non-finite observation or action: **abort** at once.
@@ -79,6 +81,7 @@ class Limits:
     abort_after_s: float = 2.0  # the vehicle's own state lost this long: abort
     ship_abort_after_s: float = 15.0  # the beacon lost this long: abort (the hold waits it out until then)
     resume_after_s: float = 4.5  # after a beacon outage in the landing: fresh this long before the law flies again
+    resume_wait_outage_s: float = 1.0  # ...an outage stale this long or more (a lost fix or two on a lossy link: none)
     fence_radius_m: float = 8.0
     fence_height_m: float = 30.0
     time_limit_s: float = 60.0
@@ -166,7 +169,8 @@ class Supervisor:
         self.vehicle_stale_since_s = self._since(self.vehicle_stale_since_s, vehicle_stale, now_s, "stale_vehicle")
         self.ship_stale_since_s = self._since(self.ship_stale_since_s, ship_stale, now_s, "stale_ship")
         if stale:
-            if ship_stale and self.phase == Phase.LANDING:
+            long_outage = ship_stale and now_s - self.ship_stale_since_s >= lim.resume_wait_outage_s
+            if long_outage and self.phase == Phase.LANDING:
                 self.ship_back_since_s = math.inf  # an outage to recover from, not over yet
             lost_too_long = (vehicle_stale and now_s - self.vehicle_stale_since_s >= lim.abort_after_s) or (
                 ship_stale and now_s - self.ship_stale_since_s >= lim.ship_abort_after_s

@@ -968,10 +968,27 @@ def test_stale_limits_tighten_near_the_deck():
     assert sup.check(1.1, 0.4, 0.1, True, near).verdict == Verdict.HOLD  # 0.4 s > 0.3 s near the deck
     assert sup.check(1.2, 0.1, 0.5, True, far).verdict == Verdict.OK
     assert sup.check(1.3, 0.1, 0.5, True, near).verdict == Verdict.HOLD  # 0.5 s > 0.45 s
-    back = sup.check(1.4, 0.1, 0.1, True, near)  # fresh again: the deck's history refills first
+    assert sup.check(1.4, 0.1, 0.1, True, near).verdict == Verdict.OK  # a lost fix or two: on at once
+
+
+def test_after_a_long_beacon_outage_the_landing_waits_for_the_decks_history():
+    """Stale for resume_wait_outage_s or more: fresh again, still a hold for
+    resume_after_s (the 4 s heave history refilled from real fixes), then on."""
+    from companion.supervisor import Supervisor
+
+    lim = Limits()
+    sup = Supervisor(lim)
+    sup.enter(Phase.LANDING, 0.0)
+    near = np.array([0.0, 0.0, -1.0])
+    t = 1.0
+    while t < 1.0 + lim.resume_wait_outage_s + 0.05:
+        assert sup.check(t, 0.1, 0.5 + (t - 1.0), True, near).verdict == Verdict.HOLD
+        t += 0.1
+    back = sup.check(t, 0.1, 0.1, True, near)
     assert back.verdict == Verdict.HOLD and "resuming" in back.reason
-    assert sup.check(1.4 + Limits().resume_after_s - 0.1, 0.1, 0.1, True, near).verdict == Verdict.HOLD
-    assert sup.check(1.4 + Limits().resume_after_s, 0.1, 0.1, True, near).verdict == Verdict.OK
+    assert sup.check(t + lim.resume_after_s - 0.1, 0.1, 0.1, True, near).verdict == Verdict.HOLD
+    assert sup.check(t + lim.resume_after_s, 0.1, 0.1, True, near).verdict == Verdict.OK
+    assert sup.events["abort"] == 0
 
 
 def test_the_vehicle_lost_aborts_sooner_than_the_beacon_lost():
