@@ -565,7 +565,7 @@ class ShipEstimator:
             self._top.popleft()
         return True
 
-    DECK_TOP_KEEP_S = 30.0  # longer than a deck period (4-20 s): a crest is among the fixes
+    DECK_TOP_KEEP_S = 30.0  # longer than most deck periods (sea states under 15 s, the paper's 4-40 s): a crest is kept
 
     def deck_top_d_m(self) -> float | None:
         """The highest the pad has been (its least down position) over the track's fixes of

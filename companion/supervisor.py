@@ -20,8 +20,8 @@ Watchdogs, checked every guidance tick (vehicle time):
   fault matrix), and within ``near_deck_m`` (2 m) of the pad older than 0.3 s and 0.45 s:
   **hold**. The hold is a *velocity* target (the autopilot's own loop flies it on its own
   fresh state, so it works with the companion's view of the vehicle stale too): move
-  with the pad's last known horizontal velocity, and within 2 m of the pad's last fix
-  climb away (the issue's "zero relative acceleration" would keep a descent going
+  with the pad's last known horizontal velocity, and within 2 m of the highest the deck
+  has been in the beacon's last 30 s climb away (the issue's "zero relative acceleration" would keep a descent going
   towards a deck no longer seen). The vehicle's state still stale ``abort_after_s`` (2 s)
   later, or the beacon ``ship_abort_after_s`` (15 s) later: **abort** (climb, hand back).
   The hold keeps the vehicle clear of the deck on the autopilot's own loop, so a beacon
@@ -32,9 +32,8 @@ Watchdogs, checked every guidance tick (vehicle time):
   spell, the few lost fixes of a lossy link, resumes at once, as before). The wait
   refills the deck's 4 s heave history (``companion.observation.HEAVE_LAGS_S``) and the
   pad-acceleration filter from real fixes: straight after the outage they hold a line
-  drawn across the gap. Before
-  2026-12-17 the abort came 2 s into any outage and every 3 s and 10 s beacon dropout
-  of the fault matrix ended in one.
+  drawn across the gap. Before 2026-12-17 the abort came 2 s into any outage, and every
+  3 s and 10 s beacon dropout of the fault matrix ended in one.
 - non-finite observation or action: **abort** at once.
 - outside the geofence (``fence_radius_m`` from the pad, ``fence_height_m`` above it) or
   longer than ``time_limit_s`` in the landing phase: **abort**.
