@@ -26,7 +26,7 @@ Watchdogs, checked every guidance tick (vehicle time):
   later, or the beacon ``ship_abort_after_s`` (15 s) later: **abort** (climb, hand back).
   The hold keeps the vehicle clear of the deck on the autopilot's own loop, so a beacon
   outage can be waited out; the companion blind to its own vehicle cannot wait long.
-- a beacon outage in the landing phase that stayed stale ``resume_wait_outage_s`` (1 s)
+- a beacon outage in the landing phase that stayed stale ``resume_wait_outage_s`` (2 s)
   or more ends in a **hold** until the beacon has been fresh again for ``resume_after_s``
   (4.5 s), then the landing resumes from where the hold left the vehicle (a shorter
   spell, the few lost fixes of a lossy link, resumes at once, as before). The wait
@@ -80,7 +80,7 @@ class Limits:
     abort_after_s: float = 2.0  # the vehicle's own state lost this long: abort
     ship_abort_after_s: float = 15.0  # the beacon lost this long: abort (the hold waits it out until then)
     resume_after_s: float = 4.5  # after a beacon outage in the landing: fresh this long before the law flies again
-    resume_wait_outage_s: float = 1.0  # ...an outage stale this long or more (a lost fix or two on a lossy link: none)
+    resume_wait_outage_s: float = 2.0  # ...an outage stale this long or more (a lossy link's bursts: none)
     fence_radius_m: float = 8.0
     fence_height_m: float = 30.0
     time_limit_s: float = 60.0
