@@ -70,11 +70,18 @@ class CrestHover:
     def crest_up_m(self, k: Kinematics) -> np.ndarray:
         raise NotImplementedError
 
+    def target_up_m(self, k: Kinematics, dt_s: float) -> np.ndarray:
+        """The height to hold: under the crest by ``delta_m``, over it by the landing height."""
+        return self.crest_up_m(k) + self.landing_m - self.delta_m
+
+    def rate_up_m_s(self, k: Kinematics, rate: np.ndarray) -> np.ndarray:
+        """The climb rate flown, given the one that holds the target (here that one)."""
+        return rate
+
     def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
-        target = self.crest_up_m(k) + self.landing_m - self.delta_m
-        return self.fly(
-            k, np.clip(self.kp_1_s * (target + k.vehicle_pos_ned_m[:, D]), -self.max_rate_m_s, self.max_rate_m_s)
-        )
+        target = self.target_up_m(k, dt_s)
+        rate = np.clip(self.kp_1_s * (target + k.vehicle_pos_ned_m[:, D]), -self.max_rate_m_s, self.max_rate_m_s)
+        return self.fly(k, self.rate_up_m_s(k, rate))
 
     def fly(self, k: Kinematics, rate: np.ndarray) -> np.ndarray:
         """The command: vertically the climb rate ``rate`` (up-positive), horizontally the PD."""
@@ -137,19 +144,21 @@ class FitHover(CrestHover):
         self.filled[index] = 0
         self.held_s[index] = 0.0
 
-    def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
-        """The crest hover with the target sinking while held; over a slow deck a creep."""
-        target = self.crest_up_m(k) + self.landing_m - self.delta_m - self.sink_m_s * self.held_s
-        up = -k.vehicle_pos_ned_m[:, D]
-        self.held_s += dt_s * (np.abs(target - up) < self.settle_m)
-        rate = np.clip(self.kp_1_s * (target - up), -self.max_rate_m_s, self.max_rate_m_s)
+    def target_up_m(self, k: Kinematics, dt_s: float) -> np.ndarray:
+        """The crest hover's target, sinking by ``sink_m_s`` while the vehicle holds it."""
+        target = super().target_up_m(k, dt_s) - self.sink_m_s * self.held_s
+        self.held_s += dt_s * (np.abs(target + k.vehicle_pos_ned_m[:, D]) < self.settle_m)
+        return target
+
+    def rate_up_m_s(self, k: Kinematics, rate: np.ndarray) -> np.ndarray:
+        """Over a slow deck a creep down instead."""
         one_s = int(round(1.0 / self.dt_s))
         moved = np.abs(self.buf[:-one_s] - self.buf[one_s:])
         speed = np.max(np.where(np.isnan(moved), 0.0, moved), axis=0)
         slow = (self.filled * self.dt_s >= self.min_fit_s) & (speed < self.slow_deck_m_s)
-        height = up + k.pad_pos_ned_m[:, D]
+        height = k.pad_pos_ned_m[:, D] - k.vehicle_pos_ned_m[:, D]
         creep = -np.clip(self.kp_1_s * np.maximum(height - 1.0, 0.0) + self.creep_m_s, 0.0, self.max_rate_m_s)
-        return self.fly(k, np.where(slow, creep, rate))
+        return np.where(slow, creep, rate)
 
     def _steps_basis(self, length: int) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per grid frequency: the steps of [t, cos wt, sin wt, cos 2wt, sin 2wt] over
