@@ -26,8 +26,9 @@ from pathlib import Path
 import yaml
 
 from companion.app import STREAMS_HZ, TRACE_FIELDS, Companion, CompanionConfig
-from companion.guidance import make_guidance
+from companion.guidance import CREST_SAMPLE_S, make_guidance
 from companion.link import LinkError, MavlinkLink
+from companion.observation import get_layout
 from companion.policy import SHIPPED_POLICY, PolicyFileError, load_policy
 from vsqp_common.config import strict_from_dict
 from vsqp_common.files import write_json_atomic
@@ -92,6 +93,15 @@ def run(
     policy = None
     if cfg.guidance == "ppo":
         policy = load_policy(policy_path or SHIPPED_POLICY)
+    if (
+        policy is not None
+        and get_layout(policy.layout).has("deck_crest")
+        and abs(cfg.rate_hz * CREST_SAMPLE_S - 1.0) > 1e-9
+    ):
+        raise ValueError(
+            f"{policy.path}: layout {policy.layout} fits the deck on samples {CREST_SAMPLE_S} s apart; "
+            f"guidance at {cfg.rate_hz} Hz would feed it others (use --rate {1 / CREST_SAMPLE_S:g})"
+        )
     law = make_guidance(cfg.guidance, 1, policy=policy)
     logf = None
     if log_dir is not None:

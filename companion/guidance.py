@@ -26,9 +26,16 @@ stopped at descent gain 0.2 and kp 3.0, and chose both: pid-rel's success on tha
 (1.0 s^-2, 1.6 s^-1) is critically damped on the 4th-order vehicle model.
 
 ==========  =========================================================================
+crest-hover the teacher that ``training/configs/crest.yaml`` imitates before PPO: where the
+            two-harmonic fit of :mod:`vsqp_common.crest_fit` explains the deck (rms under
+            13 mm a step), it hovers just under the fitted next crest and lets the deck
+            come up; elsewhere it flies pid-rel. Not a baseline of the paper.
+==========  =========================================================================
 ppo         a trained policy file (``companion.policy``): builds the observation its
             layout names, runs the numpy actor, scales the action; a file whose
-            ``horizontal`` is ``pd-v1`` flies N and E with pid-rel's PD instead.
+            ``horizontal`` is ``pd-v1`` flies N and E with pid-rel's PD instead; for a
+            ``deck_crest`` layout it keeps a :class:`~vsqp_common.crest_fit.CrestTracker`
+            fed the pad it is shown, a sample each step (``CREST_SAMPLE_S``).
 ==========  =========================================================================
 """
 
@@ -45,10 +52,13 @@ from companion.observation import (
     action_to_accel,
     build_observation,
     fly_horizontal,
+    get_layout,
 )
 from companion.policy import Policy, load_policy
+from vsqp_common.crest_fit import NOT_FITTED_RMS_M, CrestTracker
 
 D = 2
+CREST_SAMPLE_S = 0.1  # the deck_crest layouts' fit samples the pad at the training env's guidance step
 
 
 class Kinematics(NamedTuple):
@@ -190,13 +200,20 @@ class PpoGuidance:
         self.name = "ppo"
         self._sent = np.zeros((n, CMD_HISTORY, 3))  # newest first
         self._elapsed_s = np.zeros(n)
+        self._crest = CrestTracker(n, CREST_SAMPLE_S) if get_layout(policy.layout).has("deck_crest") else None
 
     def reset(self, index: np.ndarray | slice) -> None:
         self._sent[index] = 0.0
         self._elapsed_s[index] = 0.0
+        if self._crest is not None:
+            self._crest.reset(index)
 
     def observe(self, k: Kinematics) -> np.ndarray:
-        return build_observation(self.policy.layout, *k, self._sent, self._elapsed_s)
+        crest = None
+        if self._crest is not None:
+            self._crest.push(-k.pad_pos_ned_m[:, D])
+            crest = self._crest.features()
+        return build_observation(self.policy.layout, *k, self._sent, self._elapsed_s, deck_crest=crest)
 
     def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
         obs = self.observe(k)
@@ -207,7 +224,61 @@ class PpoGuidance:
         return accel
 
 
-BASELINES = {"pid-rel": PidRel, "pid-abs": PidAbs}
+@dataclass
+class CrestHover:
+    """The warm start's teacher of ``training/configs/crest.yaml``: on a deck the
+    two-harmonic fit explains (rms under ``regular_rms_m``), hover under its fitted next
+    crest (``tools/deck_wait_study.py``'s fit law, creeping down over a slow deck);
+    elsewhere PID_rel rides the deck. Alone it lands the paper case 82.5 % with a mean
+    v_dz of 0.076 m/s, and fails on irregular seas where the fit's rms dips under the
+    threshold (docs/training_log.md)."""
+
+    n: int
+    regular_rms_m: float = 0.013
+    delta_m: float = 0.01
+    landing_m: float = 0.1
+    sink_m_s: float = 0.005
+    settle_m: float = 0.05
+    slow_deck_m_s: float = 0.35
+    creep_m_s: float = 0.1
+    kp_1_s: float = 0.6
+    kd_1_s: float = 3.0
+    max_rate_m_s: float = 1.5
+    name: str = "crest-hover"
+
+    def __post_init__(self) -> None:
+        self._crest = CrestTracker(self.n, CREST_SAMPLE_S)
+        self._pid = PidRel(self.n)
+        self._held_s = np.zeros(self.n)
+
+    def reset(self, index: np.ndarray | slice) -> None:
+        self._crest.reset(index)
+        self._pid.reset(index)
+        self._held_s[index] = 0.0
+
+    def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
+        pad_up = -k.pad_pos_ned_m[:, D]
+        self._crest.push(pad_up)
+        rise, rms = self._crest.features().T
+        out = self._pid.accel(k, dt_s)
+        early = rms >= NOT_FITTED_RMS_M
+        rise = np.where(early, rise + 0.6, rise)  # over the highest seen, until a fit exists
+        up = -k.vehicle_pos_ned_m[:, D]
+        target = pad_up + rise + self.landing_m - self.delta_m - self.sink_m_s * self._held_s
+        self._held_s += dt_s * (np.abs(target - up) < self.settle_m)
+        rate = np.clip(self.kp_1_s * (target - up), -self.max_rate_m_s, self.max_rate_m_s)
+        buf = self._crest.buf
+        speed = np.abs(buf[:-10] - buf[10:]).max(axis=0)
+        height = up - pad_up
+        creep = -np.clip(self.kp_1_s * np.maximum(height - 1.0, 0.0) + self.creep_m_s, 0.0, self.max_rate_m_s)
+        rate = np.where(speed < self.slow_deck_m_s, creep, rate)
+        hover = -self.kd_1_s * (rate + k.vehicle_vel_ned_m_s[:, D])
+        regular = (rms < self.regular_rms_m) | early
+        out[:, D] = np.where(regular, np.clip(hover, -ACCEL_LIMIT_NED_M_S2[D], ACCEL_LIMIT_NED_M_S2[D]), out[:, D])
+        return out
+
+
+BASELINES = {"pid-rel": PidRel, "pid-abs": PidAbs, "crest-hover": CrestHover}
 GUIDANCE_NAMES = ("ppo", "ppo:PATH", *BASELINES)
 
 

@@ -70,6 +70,26 @@ in 8M (docs/training_log.md). The guidance law
 counts its own steps (the companion's hold
 ticks do not count), the env its episode time.
 
+``deckcrestt29-v1``, 29 values: ``deckhistcmdt27-v1`` followed by
+
+=====  ==============  ======================================================  =====
+27     ``deck_crest``  the fitted next crest of the deck over the pad now      m
+28                     the fit's rms residual per 0.1 s step                   m
+=====  ==============  ======================================================  =====
+
+Both from :mod:`vsqp_common.crest_fit`: a fundamental and its second harmonic (the
+paper's Eq. 9) fitted to the pad's up-positions of the landing's last 20 s at the
+guidance rate, refitted every 0.5 s. Before 6 s of positions nothing is fitted: index
+27 is the highest position seen over the pad now, index 28 is ``NOT_FITTED_RMS_M``
+(1 m). The four seconds of ``pad_heave_hist_d`` give a phase; this gives the height the
+deck will reach, over a longer memory than a period, and how well a periodic wave
+explains the deck (the paper's model fits to the walk's 10 mm a step, a spectral sea of
+sea state 5 to 20-60 mm). The policy law keeps its own tracker
+(``companion.guidance.PpoGuidance``), fed the pad it is shown each step; the env one
+fed the pad its policy sees (tested to agree). The companion's hold ticks feed it
+nothing: after a hold the fit sees one long step and reads the deck as less regular
+for its 20 s memory.
+
 Action (paper Eq. 12)
 ---------------------
 Three values in [-1, 1]: desired acceleration N, E, D, scaled by :func:`action_to_accel`
@@ -163,6 +183,7 @@ CMD_HISTORY = 2  # previous commands in the cmd layouts
 _CMD = (("prev_cmd_ned", 3 * CMD_HISTORY, ACC_BOUND_M_S2),)
 ELAPSED_CAP_S = 40.0  # the elapsed-time input saturates here (a landing may run longer)
 _TIME = (("elapsed_s", 1, ELAPSED_CAP_S),)
+_CREST = (("deck_crest", 2, POS_BOUND_M),)
 LAYOUTS: dict[str, Layout] = {
     "paper9-v1": Layout("paper9-v1", _PAPER),
     "deck12-v1": Layout("deck12-v1", _PAPER + _DECK),
@@ -170,6 +191,7 @@ LAYOUTS: dict[str, Layout] = {
     "deckcmd18-v1": Layout("deckcmd18-v1", _PAPER + _DECK + _CMD),
     "deckhistcmd26-v1": Layout("deckhistcmd26-v1", _PAPER + _DECK + _HIST + _CMD),
     "deckhistcmdt27-v1": Layout("deckhistcmdt27-v1", _PAPER + _DECK + _HIST + _CMD + _TIME),
+    "deckcrestt29-v1": Layout("deckcrestt29-v1", _PAPER + _DECK + _HIST + _CMD + _TIME + _CREST),
 }
 DEFAULT_LAYOUT = "paper9-v1"
 
@@ -201,6 +223,7 @@ def build_observation(
     prev_cmd_ned_m_s2: np.ndarray | None = None,
     elapsed_s: np.ndarray | None = None,
     out: np.ndarray | None = None,
+    deck_crest: np.ndarray | None = None,
 ) -> np.ndarray:
     """Observation ``(N, layout.size)`` float32 from ``(N, 3)`` vehicle and pad kinematics.
 
@@ -238,6 +261,10 @@ def build_observation(
         if elapsed_s is None:
             raise ValueError(f"layout {lay.name} needs the time guided")
         out[:, lay.slice("elapsed_s")] = np.minimum(np.reshape(elapsed_s, (n, 1)), ELAPSED_CAP_S)
+    if lay.has("deck_crest"):
+        if deck_crest is None:
+            raise ValueError(f"layout {lay.name} needs the deck's fitted crest")
+        out[:, lay.slice("deck_crest")] = np.reshape(deck_crest, (n, 2))
     return out
 
 

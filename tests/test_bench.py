@@ -18,9 +18,9 @@ def test_env_speed_bench_prints_ratios():
 
 
 def test_env_speed_bench_flies_a_training_configs_env_with_a_policy():
-    args = ("--config", "training/configs/contact_tune.yaml", "--policy", "companion/policies/default.npz")
+    args = ("--config", "training/configs/crest_contact.yaml", "--policy", "companion/policies/default.npz")
     out = bench("env_speed.py", "--seconds", "0.05", "--repeats", "1", "--sizes", "8", *args)
-    assert "contact_tune.yaml" in out and "default.npz" in out and "VecEnv N=8" in out
+    assert "crest_contact.yaml" in out and "default.npz" in out and "VecEnv N=8" in out
 
 
 def test_pad_accel_bench_prints_ratios():

@@ -388,7 +388,6 @@ def abort_near_the_deck(pilot_takes_over=False, vehicle_silent=False, struck_by_
     clear of the deck before it hands back (the autopilot's LOITER holds height over the
     sea, and a heaving deck rises into it). The test's vehicle flies the velocity targets."""
 
-
     comp, out = make(approach_height_m=0.4, limits=Limits(time_limit_s=2.0))
     world = World(comp, veh_pos=(0.0, 0.0, -0.4))
     world.start()
@@ -956,6 +955,24 @@ def test_the_command_line_refuses_an_unknown_hand_back_mode_before_connecting(ca
 
     rc = cli.main(["--connect", "udp:127.0.0.1:1", "--handback-mode", "ACRO", "--quiet", "--engage"])
     assert rc == 2 and "handback_mode" in capsys.readouterr().err
+
+
+def test_the_command_line_refuses_a_crest_policy_at_another_guidance_rate(tmp_path, capsys):
+    """A deck_crest layout fits pad positions 0.1 s apart, as the env fed them in training:
+    guidance at 20 Hz would feed it other samples. One clear error at start-up, exit 2."""
+    from companion import cli
+    from companion.observation import get_layout
+    from companion.policy import Policy, save_policy
+
+    size = get_layout("deckcrestt29-v1").size
+    rng = np.random.default_rng(0)
+    w, b = (rng.normal(size=(8, size)), rng.normal(size=(3, 8))), (np.zeros(8), np.zeros(3))
+    path = save_policy(
+        tmp_path / "crest.npz", Policy("deckcrestt29-v1", "tanh", w, b, np.zeros(size), np.ones(size), 10.0, 1e-8)
+    )
+    rc = cli.main(["--connect", "udp:127.0.0.1:1", "--policy", str(path), "--rate", "20", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "deckcrestt29-v1" in err and "--rate 10" in err
 
 
 def test_stale_limits_tighten_near_the_deck():

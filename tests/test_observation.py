@@ -59,6 +59,20 @@ def test_timed_layout_appends_the_time_guided_capped():
         build_observation("deckhistcmdt27-v1", vp, vv, va, pp, pv, pa, hist, cmd)
 
 
+def test_the_crest_layout_appends_the_fitted_crest_to_the_timed_one():
+    vp, vv, va, pp, pv, pa = kin()
+    n = len(vp)
+    hist, cmd, elapsed = np.zeros((n, len(HEAVE_LAGS_S))), np.ones((n, 2, 3)), np.arange(n, dtype=float)
+    crest = np.column_stack([np.linspace(0.1, 0.5, n), np.full(n, 0.01)])
+    obs = build_observation("deckcrestt29-v1", vp, vv, va, pp, pv, pa, hist, cmd, elapsed, deck_crest=crest)
+    np.testing.assert_allclose(
+        obs[:, :27], build_observation("deckhistcmdt27-v1", vp, vv, va, pp, pv, pa, hist, cmd, elapsed)
+    )
+    np.testing.assert_allclose(obs[:, 27:], crest, rtol=1e-6)
+    with pytest.raises(ValueError, match="fitted crest"):
+        build_observation("deckcrestt29-v1", vp, vv, va, pp, pv, pa, hist, cmd, elapsed)
+
+
 def test_single_state_is_a_batch_of_one():
     vp, vv, va, pp, pv, pa = (x[0] for x in kin())
     assert build_observation("paper9-v1", vp, vv, va, pp, pv, pa).shape == (1, 9)
@@ -72,6 +86,7 @@ def test_layout_sizes_and_unknown_layout():
         "deckcmd18-v1": 18,
         "deckhistcmd26-v1": 26,
         "deckhistcmdt27-v1": 27,
+        "deckcrestt29-v1": 29,
     }
     with pytest.raises(ValueError, match="unknown observation layout"):
         get_layout("paper10")

@@ -3,6 +3,7 @@ companion takes any message values without an exception or a non-finite setpoint
 
 import io
 import math
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -110,11 +111,16 @@ def test_corrupt_policy_files_raise_policy_file_error(tmp_path, data):
 
 def test_a_policy_file_with_a_broken_array_header_is_a_policy_file_error(tmp_path):
     """Found by the test above: a flipped byte in an array's header, which numpy parses as
-    a Python literal, raised SyntaxError / tokenize.TokenError out of load_policy."""
-    buf = bytearray(POLICY_BYTES)
-    buf[3399] ^= 0xFF
+    a Python literal, raised SyntaxError / tokenize.TokenError out of load_policy. The
+    shipped file is compressed, so the header is broken in an uncompressed copy of it (a
+    flip in the compressed bytes hits a header only by luck)."""
     path = tmp_path / "p.npz"
-    path.write_bytes(bytes(buf))
+    with zipfile.ZipFile(SHIPPED_POLICY) as src, zipfile.ZipFile(path, "w") as dst:
+        for name in src.namelist():  # each member rewritten with its CRC: only the header is wrong
+            member = src.read(name)
+            if name == "w0.npy":
+                member = member.replace(b"{'descr':", b"{'descr';", 1)  # not a Python literal
+            dst.writestr(name, member)
     with pytest.raises(PolicyFileError, match="p.npz"):
         load_policy(path)
 

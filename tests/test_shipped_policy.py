@@ -9,8 +9,10 @@ filter (trained from scratch, 2026-12-13): 84.5 % and 0.25 m/s mean v_dz on 200 
 with a margin for 50 episodes: success >= 75 %, mean v_dz <= 0.40 m/s. Tighten both to
 the issue's figures when a policy meets them. Judged at contact as ``vsqp-eval`` judges
 since 2026-12-16, the policy shipped before lands 82 % of these 50 (0.25 m/s), the one
-shipped now (``training/configs/contact_tune.yaml``) 94 % (0.28 m/s), 84.0 % of the 200
-of ``docs/results.md``.
+shipped from then to 2026-12-17 (``training/configs/contact_tune.yaml``) 94 % (0.28 m/s),
+84.0 % of the 200 of ``docs/results.md``. The one shipped now, with the fitted crest in its
+observation (``training/configs/crest_contact.yaml``), lands 88.6 % of the 500 paper
+validation episodes (docs/training_log.md).
 """
 
 import pytest

@@ -178,7 +178,7 @@ def test_resume_from_the_shipped_policy_file(tmp_path):
     again, _ = train.from_policy_file(bare, venv, cold, tmp_path / "m3")
     np.testing.assert_allclose(again.policy.log_std.detach().numpy(), cfg.ppo.log_std_init)  # the config's
     cfg_path.write_text(yaml.safe_dump({**cfg_dict, "env": TINY["env"]}))
-    assert train.main(argv) == 2  # deck12 config, deckhistcmd26 file
+    assert train.main(argv) == 2  # deck12 config, deckcrestt29 file
     pd_file = save_policy(tmp_path / "pd.npz", replace(shipped, horizontal="pd-v1"))
     with pytest.raises(train.ConfigError, match="pd.npz: its N and E are flown by pd-v1"):
         train.from_policy_file(pd_file, venv, cold, tmp_path / "m4")  # the config's network would fly them
@@ -194,8 +194,9 @@ def test_resume_from_the_shipped_policy_file(tmp_path):
 
 @pytest.mark.parametrize("net_arch", [[64, 64], [128, 96]])
 def test_a_policy_file_widens_to_the_timed_layout_acting_as_before(tmp_path, net_arch):
-    """A config whose layout extends the file's (deckhistcmdt27 over the shipped
-    deckhistcmd26) widens the file: the same actions whatever the time input holds, and
+    """A config whose layout extends the file's (deckhistcmdt27 over a deckhistcmd26 file:
+    the shipped one's network cut to those inputs) widens the file: the same actions
+    whatever the time input holds, and
     the time's normalisation measured over whole episodes (it spans seconds, not the
     first step's zero). Wider hidden layers than the file's ([128, 96] over its [64, 64])
     act as before too, and their new units are live (not zero weights) so they can learn."""
@@ -204,7 +205,16 @@ def test_a_policy_file_widens_to_the_timed_layout_acting_as_before(tmp_path, net
     from companion.policy import SHIPPED_POLICY
     from training.env import make_vec_env
 
-    shipped = load_policy(SHIPPED_POLICY)
+    full = load_policy(SHIPPED_POLICY)
+    w0, *rest = full.weights
+    shipped = replace(
+        full,
+        layout="deckhistcmd26-v1",
+        weights=(w0[:, :26], *rest),
+        obs_mean=full.obs_mean[:26],
+        obs_var=full.obs_var[:26],
+    )
+    old_file = save_policy(tmp_path / "hist26.npz", shipped)
     cfg_path = tmp_path / "timed.yaml"
     ppo = {**TINY["ppo"], "net_arch": net_arch}
     timed = {**TINY["env"], "observation": "deckhistcmdt27-v1"}
@@ -212,7 +222,7 @@ def test_a_policy_file_widens_to_the_timed_layout_acting_as_before(tmp_path, net
     cfg = train.load_train_config(cfg_path)
     cfg = replace(cfg, run=replace(cfg.run, critic_warmup_steps=0))
     venv = make_vec_env(16, **asdict(cfg.env))
-    model, vec = train.from_policy_file(SHIPPED_POLICY, venv, cfg, tmp_path / "m")
+    model, vec = train.from_policy_file(old_file, venv, cfg, tmp_path / "m")
     obs = np.random.default_rng(5).normal(scale=2.0, size=(500, 27)).astype(np.float32)
     obs[:, 26] = np.random.default_rng(6).uniform(0.0, 40.0, 500)
     sb3, _ = model.predict(vec.normalize_obs(obs), deterministic=True)

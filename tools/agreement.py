@@ -22,6 +22,7 @@ from pathlib import Path
 
 from companion.app import CompanionConfig
 from companion.cli import run as fly
+from companion.policy import load_policy
 from tools.demo import free_port, start_sitl
 from training.evaluate import run_episodes, scenario_config, summarise
 from vsqp_common.files import write_json_atomic
@@ -48,6 +49,16 @@ def sitl_episode(record: Path, seed: int, guidance: str, speedup: float, extra: 
     finally:
         sitl.terminate()
         sitl.wait(timeout=10)
+
+
+def policy_digest(guidance: str) -> str | None:
+    """The config digest of the policy file a ``ppo`` guidance flies (None for the baselines):
+    which policy a saved agreement was measured on."""
+    if guidance == "ppo":
+        return load_policy().config_digest
+    if guidance.startswith("ppo:"):
+        return load_policy(guidance[4:]).config_digest
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,7 +99,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"gap in mean v_rel_z (SITL - eval): {gap}  ({time.perf_counter() - t0:.0f} s)")
     if args.json:
         write_json_atomic(
-            args.json, {"sitl": sitl_summary, "eval": eval_summary, "gap_v_rel_z": gap, "speedup": args.speedup}
+            args.json,
+            {
+                "sitl": sitl_summary,
+                "eval": eval_summary,
+                "gap_v_rel_z": gap,
+                "speedup": args.speedup,
+                "policy_digest": policy_digest(args.guidance),
+            },
         )
     return 0
 

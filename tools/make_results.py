@@ -27,6 +27,7 @@ import sys
 from pathlib import Path
 
 from companion.guidance import PidAbs, PidRel
+from companion.policy import load_policy
 from training.eval_cli import run as eval_run
 from training.evaluate import JUDGES
 from vsqp_common.files import write_json_atomic
@@ -165,13 +166,7 @@ def main(argv: list[str] | None = None) -> int:
         "--train-run",
         type=Path,
         nargs="+",
-        default=[
-            Path("runs/default"),
-            Path("runs/link"),
-            Path("runs/deckhistcmd"),
-            Path("runs/deckhistcmd2"),
-            Path("runs/contact_tune"),
-        ],
+        default=[Path("runs/crest"), Path("runs/crest_tune"), Path("runs/crest_contact")],
         help="the training run directories of the policy, in order (their costs add up)",
     )
     p.add_argument("--out", type=Path, default=Path("docs"))
@@ -280,17 +275,20 @@ def main(argv: list[str] | None = None) -> int:
             "companion over MAVLink against the SITL (6th-order model, 100 Hz physics), and `vsqp-eval` "
             "(4th-order model) on the same record, 50 episodes each.",
             "",
-            "| file | speed-up | loop | success | mean v_rel_z | mean v_dz | mean ttc | gap in mean v_rel_z |",
-            "|---|---:|---|---:|---:|---:|---:|---:|",
+            "| file | policy | speed-up | loop | success | mean v_rel_z | mean v_dz | mean ttc | gap in mean v_rel_z |",
+            "|---|---|---:|---|---:|---:|---:|---:|---:|",
         ]
+        shipped_digest = load_policy(args.policy).config_digest
         for f, a in rows:
             for name, key in (("SITL + companion", "sitl"), ("vsqp-eval", "eval")):
                 x = a[key]
                 gap = f"{a['gap_v_rel_z']:+.3f}" if key == "sitl" else ""
                 speedup = f"{a['speedup']:g}" if key == "sitl" and "speedup" in a else ""
+                flown = "this one" if a.get("policy_digest") == shipped_digest else "**an earlier one**"
                 lines.append(
-                    f"| `{f.name}` | {speedup} | {name} | {100 * x['success_rate']:.1f} % | "
-                    f"{fmt(x['v_rel_z']['mean'])} | {fmt(x['v_dz']['mean'])} | {fmt(x['ttc']['mean'])} | {gap} |"
+                    f"| `{f.name}` | {flown if key == 'sitl' else ''} | {speedup} | {name} | "
+                    f"{100 * x['success_rate']:.1f} % | {fmt(x['v_rel_z']['mean'])} | {fmt(x['v_dz']['mean'])} | "
+                    f"{fmt(x['ttc']['mean'])} | {gap} |"
                 )
         lines += [
             "",
@@ -301,7 +299,9 @@ def main(argv: list[str] | None = None) -> int:
             "there each wall-clock delay counts fifty times. Until the companion's clock followed a SITL that "
             "cannot keep its speed-up, every landing there ended in an abort on a falsely stale state (4 of 4, "
             "2026-12-16). On the paper's model compare the clean-link cell of `docs/reliability.md` with (a) "
-            "above.",
+            "above. The policy column says whether the file was flown with the shipped policy (its config "
+            "digest, which `tools.agreement` records) or an earlier one: a real-time run of 50 landings takes "
+            "about 50 minutes.",
         ]
         if any("judge" not in a["eval"] for _, a in rows):
             note = "The `vsqp-eval` rows of a file without a `judge` field judge the touchdown at the step's end."

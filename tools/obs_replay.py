@@ -42,7 +42,7 @@ from pymavlink import mavutil
 
 from companion.app import Companion, CompanionConfig
 from companion.estimator import PadAccelFilter
-from companion.guidance import Kinematics, PpoGuidance
+from companion.guidance import CREST_SAMPLE_S, Kinematics, PpoGuidance
 from companion.observation import (
     ACCEL_LIMIT_NED_M_S2,
     CMD_HISTORY,
@@ -54,6 +54,7 @@ from companion.observation import (
 )
 from companion.policy import Policy, PolicyFileError, load_policy
 from tools.loop_check import LoopCheckError, read_rows, report
+from vsqp_common.crest_fit import CrestTracker
 
 AXES = "ned"
 DT_S = 0.1  # the env's guidance step: its beacon fix and filter update
@@ -147,6 +148,8 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
     for j in range(CMD_HISTORY):
         sent[j + 1 :, j] = logged[: len(logged) - j - 1]
     rows, seen_obs, fix_age, pad_err = [], [], [], []
+    crest = lay.has("deck_crest")
+    seen_deck = CrestTracker(1, CREST_SAMPLE_S) if crest else None  # as PpoGuidance keeps it
     i = 0
     for k, (wall, now) in enumerate(zip(g["wall_s"], g["t_s"], strict=True)):
         while i < len(msgs) and msgs[i]._timestamp <= wall:
@@ -155,7 +158,11 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
         kin = comp.kinematics(now)
         if kin is not None:
             rows.append(k)
-            seen_obs.append(build_observation(lay, *kin, sent[k : k + 1], np.array([DT_S * k]))[0])
+            fitted = None
+            if seen_deck is not None:
+                seen_deck.push(-kin.pad_pos_ned_m[:, 2])
+                fitted = seen_deck.features()
+            seen_obs.append(build_observation(lay, *kin, sent[k : k + 1], np.array([DT_S * k]), deck_crest=fitted)[0])
             fix_age.append(now - comp.ship.last.t_s)
             pad_err.append(kin.pad_vel_ned_m_s[0, 2] - np.interp(now, tr["t_s"], tr["pad_vel_d"]))
         if comp.vehicle.model is not None:
@@ -165,7 +172,14 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
     idx = np.array(rows)
     t = g["t_s"][idx]
     env_k = env_like_kinematics(tr, t)
-    env_obs = build_observation(lay, *env_k, sent[idx], DT_S * idx.astype(float))
+    env_fitted = None
+    if crest:  # the env's tracker, fed the truth's pad at the same steps
+        env_deck = CrestTracker(1, CREST_SAMPLE_S)
+        env_fitted = np.zeros((len(idx), 2))
+        for j, up in enumerate(-env_k.pad_pos_ned_m[:, 2]):
+            env_deck.push(np.array([up]))
+            env_fitted[j] = env_deck.features()[0]
+    env_obs = build_observation(lay, *env_k, sent[idx], DT_S * idx.astype(float), deck_crest=env_fitted)
     obs = np.array(seen_obs, dtype=np.float32)
     cmd_seen, cmd_env = command_of(policy, obs), command_of(policy, env_obs)
     rms = lambda x: dict(zip(AXES, np.sqrt(np.mean(x**2, axis=0)).round(4).tolist(), strict=True))  # noqa: E731

@@ -122,6 +122,7 @@ from sitl.ship import PadState, PaperShipConfig, make_ship
 from sitl.vehicle import VehicleBatch
 from training.rewards import POS_H, RewardConfig, distances, step_reward
 from vsqp_common.config import strict_from_dict
+from vsqp_common.crest_fit import CrestTracker
 
 _NO_INFO = MappingProxyType({})
 OUTCOMES = ("landed", "crashed", "out_of_bounds", "timeout", "aborted")
@@ -332,6 +333,8 @@ class LandingCore:
         depth = int(self.heave_lags.max()) + MAX_DELAY_STEPS + 1 if self.heave_lags.size else 0
         self.heave_buf = np.zeros((depth, self.n))
         self.sent = np.zeros((self.n, CMD_HISTORY, 3)) if self.layout.has("prev_cmd_ned") else None  # newest first
+        # The deck's last 20 s, fitted for the next crest (the deckcrest layouts; experimental).
+        self.crest = CrestTracker(self.n, cfg.dt_s) if self.layout.has("deck_crest") else None
         self.rngs: list[np.random.Generator] = []
         self.seed(seeds)
 
@@ -406,7 +409,13 @@ class LandingCore:
         if n_link:
             self.seen_hist[:, :, index] = self._now()[:, index][None]
         sent = None if self.sent is None else self.sent[index]
-        self.obs[index] = build_observation(self.layout, *self.seen(index), sent, self.t_s[index])
+        k = self.seen(index)
+        crest = None
+        if self.crest is not None:
+            self.crest.reset(index)
+            self.crest.push(-k.pad_pos_ned_m[:, D], index)
+            crest = self.crest.features(index)
+        self.obs[index] = build_observation(self.layout, *k, sent, self.t_s[index], deck_crest=crest)
 
     def _draw_step_noise(self, index: np.ndarray) -> None:
         """Slots ``index``'s per-step draws for the whole episode (``step_noise``), after
@@ -612,7 +621,12 @@ class LandingCore:
         self.dist = dist
         if cfg.link_randomised:
             self._push_seen()
-        build_observation(self.layout, *self.seen(), self.sent, self.t_s, out=self.obs)
+        k = self.seen()
+        crest = None
+        if self.crest is not None:
+            self.crest.push(-k.pad_pos_ned_m[:, D])
+            crest = self.crest.features()
+        build_observation(self.layout, *k, self.sent, self.t_s, out=self.obs, deck_crest=crest)
         return {
             "reward": reward,
             "terminated": terminated,

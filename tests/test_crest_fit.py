@@ -1,0 +1,66 @@
+"""vsqp_common.crest_fit: the fitted crest, the tracker, and the env and the policy law seeing the same."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from companion.guidance import PpoGuidance
+from companion.observation import get_layout
+from companion.policy import Policy
+from training.env import LandingCore
+from training.evaluate import scenario_config
+from vsqp_common.crest_fit import MIN_FIT_S, NOT_FITTED_RMS_M, REFIT_EVERY, CrestTracker, fit_crest
+
+
+@pytest.mark.parametrize("omega", [0.5, 0.8, 1.01, 1.3])
+def test_the_crest_of_a_two_harmonic_deck_on_a_random_walk(omega):
+    """Periods of 5-13 s, off the frequency grid, under the paper's walk: the crest within
+    4 cm. (A period longer than the 20 s memory is not fitted: the teacher creeps there.)"""
+    rng = np.random.default_rng(1)
+    t = -0.1 * np.arange(200)
+    wave = 0.8 * np.sin(omega * t + 1.1) + 0.16 * np.sin(2 * omega * t - 0.4)
+    oldest_first = np.cumsum(rng.normal(0.0, 0.01, 200))
+    walk = (oldest_first - oldest_first[-1])[::-1]  # newest first, zero now: the fit knows the walk's level now
+    theta = np.linspace(0.0, 2 * np.pi, 2000)
+    crest = (0.8 * np.sin(theta + 1.1) + 0.16 * np.sin(2 * theta - 0.4)).max()
+    rise, rms = fit_crest((wave + walk)[:, None], 0.1)
+    assert wave[0] + rise[0] == pytest.approx(crest, abs=0.04)
+    assert rms[0] == pytest.approx(0.01, abs=0.003)  # the walk's steps, all the fit leaves
+
+
+def test_the_tracker_says_nothing_fitted_until_it_has_seen_enough():
+    tr = CrestTracker(2, 0.1)
+    t = 0.0
+    for _ in range(int(MIN_FIT_S / 0.1) - 1):
+        tr.push(np.array([np.sin(t), 0.0]))
+        t += 0.1
+        assert np.all(tr.features()[:, 1] == NOT_FITTED_RMS_M)
+    assert tr.features()[0, 0] == pytest.approx(tr.buf[:, 0].max() - tr.buf[0, 0])  # the highest seen, live
+    for _ in range(REFIT_EVERY):
+        tr.push(np.array([np.sin(t), 0.0]))
+        t += 0.1
+    assert tr.features()[0, 1] < 0.01  # fitted: a sine, to the step
+    tr.reset(np.array([0]))
+    tr.push(np.array([5.0, 0.0]))
+    assert tr.features()[0, 1] == NOT_FITTED_RMS_M and tr.buf[-1, 0] == 5.0
+
+
+def test_the_env_and_the_policy_law_see_the_same_fitted_crest():
+    layout = get_layout("deckcrestt29-v1")
+    n = 4
+    cfg = replace(scenario_config("paper", judge="step-end"), observation=layout.name)
+    core = LandingCore(n, cfg, seeds=list(range(n)))
+    core.reset_envs(np.arange(n))
+    rng = np.random.default_rng(0)
+    size = layout.size
+    w = (rng.normal(size=(16, size)), rng.normal(size=(3, 16)) * 0.3)
+    b = (rng.normal(size=16) * 0.1, rng.normal(size=3) * 0.1)
+    policy = Policy(layout.name, "tanh", w, b, np.zeros(size), np.ones(size), 10.0, 1e-8)
+    law = PpoGuidance(policy, n)
+    law.reset(np.arange(n))
+    crest = layout.slice("deck_crest")
+    for _ in range(80):
+        seen = law.observe(core.seen())
+        np.testing.assert_allclose(seen[:, crest], core.obs[:, crest], atol=1e-5)
+        core.step(np.zeros((n, 3)))

@@ -1,0 +1,134 @@
+"""The deck's next crest from its recent heave: a two-harmonic wave fitted by least squares.
+
+Pure numpy, batched. :func:`fit_crest` takes ``(L, n)`` pad up-positions, newest first, at
+a fixed step, and returns per column how far above the newest sample the fitted wave's
+crest is and the fit's rms residual per step. The wave is a fundamental and its second
+harmonic (the paper's Eq. 9) on a grid of frequencies; the fit is on the steps between
+samples, where the paper's random walk is white noise and its level no trend. A regular
+deck fits to millimetres a step; an irregular sea does not, and the residual says so.
+:class:`CrestTracker` keeps the samples of N decks (the training env's and the policy
+law's, fed the same positions) and gives both numbers as the ``deck_crest`` observation.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+OMEGAS_RAD_S = np.arange(0.14, 1.50, 0.04)
+MEMORY_S = 20.0
+MIN_FIT_S = 6.0
+FIT_LENGTHS_S = (MIN_FIT_S, 10.0, 15.0, MEMORY_S)  # a deck is fitted on the longest it has
+REFIT_EVERY = 5  # samples between fits (0.5 s at 10 Hz): a crest moves slowly, a fit costs
+NOT_FITTED_RMS_M = 1.0
+_THETA = np.linspace(0.0, 2 * np.pi, 72, endpoint=False)[:, None]
+
+
+@lru_cache(maxsize=8)
+def _normal_equations(length: int, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per grid frequency, the steps over ``length`` samples (newest first) ``(W, L-1, 5)``
+    and the inverses of their Gram matrices ``(W, 5, 5)``."""
+    steps = _steps(-dt_s * np.arange(length), OMEGAS_RAD_S[:, None])
+    return steps, np.linalg.pinv(np.einsum("wlk,wlj->wkj", steps, steps))
+
+
+def _steps(t: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """The steps between samples at times ``t`` (newest first) of [t, cos wt, sin wt,
+    cos 2wt, sin 2wt], one frequency per row of ``omega`` ``(m, 1)``: ``(m, L-1, 5)``."""
+    wt = omega * t
+    cols = [np.broadcast_to(t, wt.shape), np.cos(wt), np.sin(wt), np.cos(2 * wt), np.sin(2 * wt)]
+    basis = np.stack(cols, axis=2)
+    return basis[:, :-1] - basis[:, 1:]
+
+
+def fit_crest(samples_up_m: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(rise_m, rms_m)`` per column of ``samples_up_m`` ``(L, n)`` (newest first).
+
+    The frequency: the grid's best, refined by a parabola through its residual and its
+    neighbours' (the grid's 0.04 rad/s step alone left a crest 0.15 m off between points)."""
+    y = np.asarray(samples_up_m, dtype=float)
+    dy = y[:-1] - y[1:]
+    steps, inv = _normal_equations(len(y), float(dt_s))
+    g = np.einsum("wlk,ln->wkn", steps, dy)  # S^T y per frequency
+    c = np.einsum("wkj,wjn->wkn", inv, g)
+    res = np.einsum("ln,ln->n", dy, dy)[None, :] - np.einsum("wkn,wkn->wn", g, c)  # ||y - S c||^2
+    cols = np.arange(y.shape[1])
+    best = np.clip(np.argmin(res, axis=0), 1, len(OMEGAS_RAD_S) - 2)
+    r_lo, r_mid, r_hi = res[best - 1, cols], res[best, cols], res[best + 1, cols]
+    curv = r_lo - 2 * r_mid + r_hi
+    shift = np.where(curv > 0, 0.5 * (r_lo - r_hi) / np.where(curv > 0, curv, 1.0), 0.0)
+    omega = OMEGAS_RAD_S[best] + np.clip(shift, -1.0, 1.0) * (OMEGAS_RAD_S[1] - OMEGAS_RAD_S[0])
+    s = _steps(-float(dt_s) * np.arange(len(y)), omega[:, None])  # (n, L-1, 5)
+    gram = np.einsum("nlk,nlj->nkj", s, s) + 1e-12 * np.eye(5)
+    gn = np.einsum("nlk,ln->nk", s, dy)
+    cb = np.linalg.solve(gram, gn[:, :, None])[:, :, 0].T  # (5, n)
+    fitted = np.einsum("nlk,kn->ln", s, cb)
+    wave = cb[1] * np.cos(_THETA) + cb[2] * np.sin(_THETA) + cb[3] * np.cos(2 * _THETA) + cb[4] * np.sin(2 * _THETA)
+    rms = np.sqrt(np.mean((dy - fitted) ** 2, axis=0))
+    return wave.max(axis=0) - wave[0], rms
+
+
+class CrestTracker:
+    """The last MEMORY_S of N decks' up-positions; a reset fills a deck's memory with its
+    position then (no steps: nothing fitted until it moves)."""
+
+    def __init__(self, n: int, dt_s: float):
+        self.dt_s = float(dt_s)
+        self.buf = np.zeros((int(round(MEMORY_S / dt_s)), n))
+        self.fresh = np.ones(n, dtype=bool)  # reset: filled at the next push
+        self.count = np.zeros(n, dtype=int)  # samples since the reset
+        self.fitted_at = np.full(n, -1)  # the count at the last fit (-1: none since the reset)
+        self.cached = np.zeros((n, 2))  # the crest's height and the rms, refitted every REFIT_EVERY samples
+
+    def reset(self, index: np.ndarray | slice) -> None:
+        self.fresh[index] = True
+        self.count[index] = 0
+        self.fitted_at[index] = -1
+
+    def push(self, up_m: np.ndarray, rows: np.ndarray | slice = slice(None)) -> None:
+        """The newest positions of the decks ``rows`` (all by default)."""
+        up = np.asarray(up_m, dtype=float)
+        idx = np.arange(self.buf.shape[1])[rows]
+        fresh = self.fresh[idx]
+        self.buf[:, idx[fresh]] = up[fresh]
+        self.fresh[idx] = False
+        self.count[idx] += 1
+        old = idx[~fresh]
+        self.buf[1:, old] = self.buf[:-1, old]
+        self.buf[0, old] = up[~fresh]
+
+    def features(self, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """``(n, 2)``: the fitted crest's height over the newest position, the fit's rms (m),
+        both of the last fit (every REFIT_EVERY samples). Before MIN_FIT_S of samples: the
+        highest seen, and an rms of NOT_FITTED_RMS_M (nothing is known of the deck yet)."""
+        idx = np.arange(self.buf.shape[1])[rows]
+        since = self.count[idx] - self.fitted_at[idx]
+        due = idx[(self.fitted_at[idx] < 0) | (since >= REFIT_EVERY)]  # first after a reset, then every REFIT_EVERY
+        self.fitted_at[due] = self.count[due]
+        if due.size:
+            fit = self._fit(due)
+            self.cached[due, 0] = fit[:, 0] + self.buf[0, due]  # the crest kept as a height
+            self.cached[due, 1] = fit[:, 1]
+        out = self.cached[idx].copy()
+        out[:, 0] -= self.buf[0, idx]  # over where the deck is now
+        early = self.count[idx] * self.dt_s < MIN_FIT_S  # or a fit of too few samples: what is seen now
+        if early.any():
+            seen = self.buf[:, idx[early]]
+            out[early, 0] = seen.max(axis=0) - seen[0]
+            out[early, 1] = NOT_FITTED_RMS_M
+        return out
+
+    def _fit(self, rows: np.ndarray) -> np.ndarray:
+        buf = self.buf[:, rows]
+        count = self.count[rows]
+        rise = buf.max(axis=0) - buf[0]
+        rms = np.full(len(count), NOT_FITTED_RMS_M)
+        # each deck fitted on its newest samples since its reset, in a few lengths
+        lengths = [round(s / self.dt_s) for s in FIT_LENGTHS_S if round(s / self.dt_s) <= len(buf)]
+        for i, length in enumerate(lengths):
+            longer = lengths[i + 1] if i + 1 < len(lengths) else np.inf
+            pick = np.flatnonzero((count >= length) & (count < longer))
+            if pick.size:
+                rise[pick], rms[pick] = fit_crest(buf[:length, pick], self.dt_s)
+        return np.stack([rise, rms], axis=1)
