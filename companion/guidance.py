@@ -244,6 +244,7 @@ class CrestHover:
     kp_1_s: float = 0.6
     kd_1_s: float = 3.0
     max_rate_m_s: float = 1.5
+    standoff_m: float = 0.6  # over the highest position seen, until a fit exists
     name: str = "crest-hover"
 
     def __post_init__(self) -> None:
@@ -262,13 +263,14 @@ class CrestHover:
         rise, rms = self._crest.features().T
         out = self._pid.accel(k, dt_s)
         early = rms >= NOT_FITTED_RMS_M
-        rise = np.where(early, rise + 0.6, rise)  # over the highest seen, until a fit exists
+        rise = np.where(early, rise + self.standoff_m, rise)
         up = -k.vehicle_pos_ned_m[:, D]
         target = pad_up + rise + self.landing_m - self.delta_m - self.sink_m_s * self._held_s
         self._held_s += dt_s * (np.abs(target - up) < self.settle_m)
         rate = np.clip(self.kp_1_s * (target - up), -self.max_rate_m_s, self.max_rate_m_s)
         buf = self._crest.buf
-        speed = np.abs(buf[:-10] - buf[10:]).max(axis=0)
+        second = round(1.0 / CREST_SAMPLE_S)  # the deck's fastest change over 1 s
+        speed = np.abs(buf[:-second] - buf[second:]).max(axis=0)
         height = up - pad_up
         creep = -np.clip(self.kp_1_s * np.maximum(height - 1.0, 0.0) + self.creep_m_s, 0.0, self.max_rate_m_s)
         rate = np.where(speed < self.slow_deck_m_s, creep, rate)
