@@ -26,10 +26,13 @@ stopped at descent gain 0.2 and kp 3.0, and chose both: pid-rel's success on tha
 (1.0 s^-2, 1.6 s^-1) is critically damped on the 4th-order vehicle model.
 
 ==========  =========================================================================
-crest-hover the teacher that ``training/configs/crest.yaml`` imitates before PPO: where the
-            two-harmonic fit of :mod:`vsqp_common.crest_fit` explains the deck (rms under
-            13 mm a step), it hovers just under the fitted next crest and lets the deck
-            come up; elsewhere it flies pid-rel. Not a baseline of the paper.
+crest-hover a hover at the deck's crest: where the two-harmonic fit of
+            :mod:`vsqp_common.crest_fit` explains the deck (rms under 13 mm a step), it
+            hovers 3 cm over the fitted next crest plus the touchdown height and lets
+            the deck come up; elsewhere it flies pid-rel. Not a baseline of the paper:
+            a teacher for a warm start, and ``tools/deck_wait_study.py``'s law.
+crest-hover-v1 the same law as ``training/configs/crest.yaml`` imitates (the shipped
+            policy's warm start): 1 cm under the crest, on the ``v1`` fit.
 ==========  =========================================================================
 ppo         a trained policy file (``companion.policy``): builds the observation its
             layout names, runs the numpy actor, scales the action; a file whose
@@ -55,7 +58,7 @@ from companion.observation import (
     get_layout,
 )
 from companion.policy import Policy, load_policy
-from vsqp_common.crest_fit import NOT_FITTED_RMS_M, CrestTracker
+from vsqp_common.crest_fit import NOT_FITTED_RMS_M, SCHEDULES, CrestTracker
 
 D = 2
 CREST_SAMPLE_S = 0.1  # the deck_crest layouts' fit samples the pad at the training env's guidance step
@@ -200,7 +203,8 @@ class PpoGuidance:
         self.name = "ppo"
         self._sent = np.zeros((n, CMD_HISTORY, 3))  # newest first
         self._elapsed_s = np.zeros(n)
-        self._crest = CrestTracker(n, CREST_SAMPLE_S) if get_layout(policy.layout).has("deck_crest") else None
+        layout = get_layout(policy.layout)
+        self._crest = CrestTracker(n, CREST_SAMPLE_S, SCHEDULES[layout.crest_fit]) if layout.has("deck_crest") else None
 
     def reset(self, index: np.ndarray | slice) -> None:
         self._sent[index] = 0.0
@@ -227,28 +231,30 @@ class PpoGuidance:
 @dataclass
 class CrestHover:
     """The warm start's teacher of ``training/configs/crest.yaml``: on a deck the
-    two-harmonic fit explains (rms under ``regular_rms_m``), hover under its fitted next
-    crest (``tools/deck_wait_study.py``'s fit law, creeping down over a slow deck);
-    elsewhere PID_rel rides the deck. Alone it lands the paper case 82.5 % with a mean
-    v_dz of 0.076 m/s, and fails on irregular seas where the fit's rms dips under the
-    threshold (docs/training_log.md)."""
+    two-harmonic fit explains (rms under ``regular_rms_m``), hover ``margin_m`` over its
+    fitted next crest plus the landing height and let the deck come up; elsewhere PID_rel
+    rides the deck. Alone it lands the paper case 93.0 % with a mean v_dz of 0.045 m/s,
+    and fails on irregular seas where the fit's rms dips under the threshold
+    (docs/training_log.md). ``tools/deck_wait_study.py`` flies its hover alone."""
 
     n: int
     regular_rms_m: float = 0.013
-    delta_m: float = 0.01
-    landing_m: float = 0.1
-    sink_m_s: float = 0.005
-    settle_m: float = 0.05
-    slow_deck_m_s: float = 0.35
-    creep_m_s: float = 0.1
+    margin_m: float = 0.03  # over the crest: a crest fitted low is met near its top, one fitted high sunk to
+    landing_m: float = 0.1  # the gym's touchdown height
+    sink_m_s: float = 0.01  # the target sinks this fast while the vehicle holds it
+    settle_m: float = 0.05  # held: within this of the target
+    slow_deck_m_s: float = 0.35  # a deck never faster than this over 1 s (its period too long to fit)...
+    creep_m_s: float = 0.1  # ...is met creeping down at this speed...
+    rise_hold_m_s: float = 0.2  # ...paused while the deck rises faster than this (it comes up to meet it)
     kp_1_s: float = 0.6
     kd_1_s: float = 3.0
     max_rate_m_s: float = 1.5
     standoff_m: float = 0.6  # over the highest position seen, until a fit exists
+    fit: str = "v2"  # the crest tracker's schedule (vsqp_common.crest_fit.SCHEDULES)
     name: str = "crest-hover"
 
     def __post_init__(self) -> None:
-        self._crest = CrestTracker(self.n, CREST_SAMPLE_S)
+        self._crest = CrestTracker(self.n, CREST_SAMPLE_S, SCHEDULES[self.fit])
         self._pid = PidRel(self.n)
         self._held_s = np.zeros(self.n)
 
@@ -258,29 +264,59 @@ class CrestHover:
         self._held_s[index] = 0.0
 
     def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
-        pad_up = -k.pad_pos_ned_m[:, D]
-        self._crest.push(pad_up)
-        rise, rms = self._crest.features().T
+        rise, rms = self.deck_crest(k)
         out = self._pid.accel(k, dt_s)
-        early = rms >= NOT_FITTED_RMS_M
-        rise = np.where(early, rise + self.standoff_m, rise)
+        hover = self.hover_down_accel(k, rise, rms < NOT_FITTED_RMS_M, dt_s)
+        out[:, D] = np.where(self.hovers(k, rms), hover, out[:, D])
+        return out
+
+    def deck_crest(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        """The next crest's height over the pad now and the fit's rms (``NOT_FITTED_RMS_M``
+        before a fit), from the tracker fed the pad a sample a call."""
+        self._crest.push(-k.pad_pos_ned_m[:, D])
+        rise, rms = self._crest.features().T
+        return rise, rms
+
+    def hovers(self, k: Kinematics, rms: np.ndarray) -> np.ndarray:
+        """Which vehicles hover (the others ride with pid-rel): where the fit explains the
+        deck, and before any fit (the standoff over the highest position seen)."""
+        return (rms < self.regular_rms_m) | (rms >= NOT_FITTED_RMS_M)
+
+    def hover_down_accel(self, k: Kinematics, rise_m: np.ndarray, fitted: np.ndarray, dt_s: float) -> np.ndarray:
+        """The hover's down acceleration: a climb-rate loop to ``margin_m`` over the crest
+        ``rise_m`` above the pad plus the landing height (``standoff_m`` more where nothing
+        is ``fitted``), sinking while held; over a slow deck a creep down instead."""
+        pad_up = -k.pad_pos_ned_m[:, D]
         up = -k.vehicle_pos_ned_m[:, D]
-        target = pad_up + rise + self.landing_m - self.delta_m - self.sink_m_s * self._held_s
+        rise = np.where(fitted, rise_m, rise_m + self.standoff_m)
+        target = pad_up + rise + self.landing_m + self.margin_m - self.sink_m_s * self._held_s
         self._held_s += dt_s * (np.abs(target - up) < self.settle_m)
         rate = np.clip(self.kp_1_s * (target - up), -self.max_rate_m_s, self.max_rate_m_s)
         buf = self._crest.buf
         second = round(1.0 / CREST_SAMPLE_S)  # the deck's fastest change over 1 s
         speed = np.abs(buf[:-second] - buf[second:]).max(axis=0)
-        height = up - pad_up
-        creep = -np.clip(self.kp_1_s * np.maximum(height - 1.0, 0.0) + self.creep_m_s, 0.0, self.max_rate_m_s)
+        creep = -np.clip(self.kp_1_s * np.maximum(up - pad_up - 1.0, 0.0) + self.creep_m_s, 0.0, self.max_rate_m_s)
+        rising = -k.pad_vel_ned_m_s[:, D] > self.rise_hold_m_s
+        creep = np.where(rising, np.minimum(creep + self.creep_m_s, 0.0), creep)
         rate = np.where(speed < self.slow_deck_m_s, creep, rate)
         hover = -self.kd_1_s * (rate + k.vehicle_vel_ned_m_s[:, D])
-        regular = (rms < self.regular_rms_m) | early
-        out[:, D] = np.where(regular, np.clip(hover, -ACCEL_LIMIT_NED_M_S2[D], ACCEL_LIMIT_NED_M_S2[D]), out[:, D])
-        return out
+        return np.clip(hover, -ACCEL_LIMIT_NED_M_S2[D], ACCEL_LIMIT_NED_M_S2[D])
 
 
-BASELINES = {"pid-rel": PidRel, "pid-abs": PidAbs, "crest-hover": CrestHover}
+@dataclass
+class CrestHoverV1(CrestHover):
+    """The teacher as ``training/configs/crest.yaml`` imitates it (the shipped policy's warm
+    start): 1 cm under the crest, a 5 mm/s sink, a creep that never pauses, the ``v1``
+    fit. Alone: the paper case 82.5 %, mean v_dz 0.076 m/s."""
+
+    margin_m: float = -0.01
+    sink_m_s: float = 0.005
+    rise_hold_m_s: float = np.inf
+    fit: str = "v1"
+    name: str = "crest-hover-v1"
+
+
+BASELINES = {"pid-rel": PidRel, "pid-abs": PidAbs, "crest-hover": CrestHover, "crest-hover-v1": CrestHoverV1}
 GUIDANCE_NAMES = ("ppo", "ppo:PATH", *BASELINES)
 
 

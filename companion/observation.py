@@ -79,16 +79,21 @@ ticks do not count), the env its episode time.
 
 Both from :mod:`vsqp_common.crest_fit`: a fundamental and its second harmonic (the
 paper's Eq. 9) fitted to the pad's up-positions of the landing's last 20 s at the
-guidance rate, refitted every 0.5 s. Before 6 s of positions nothing is fitted: index
-27 is the highest position seen over the pad now, index 28 is ``NOT_FITTED_RMS_M``
-(1 m). The four seconds of ``pad_heave_hist_d`` give a phase; this gives the height the
-deck will reach, over a longer memory than a period, and how well a periodic wave
-explains the deck (the paper's model fits to the walk's 10 mm a step, a spectral sea of
-sea state 5 to 20-60 mm). The policy law keeps its own tracker
-(``companion.guidance.PpoGuidance``), fed the pad it is shown each step; the env one
-fed the pad its policy sees (tested to agree). The companion's hold ticks feed it
-nothing: after a hold the fit sees one long step and reads the deck as less regular
-for its 20 s memory.
+guidance rate, refitted every 0.5 s on 6, 10, 15 or 20 s of them (the schedule ``v1``).
+Before 6 s of positions nothing is fitted: index 27 is the highest position seen over
+the pad now, index 28 is ``NOT_FITTED_RMS_M`` (1 m). The four seconds of
+``pad_heave_hist_d`` give a phase; this gives the height the deck will reach, over a
+longer memory than a period, and how well a periodic wave explains the deck (the paper's
+model fits to the walk's 10 mm a step, a spectral sea of sea state 5 to 20-60 mm). The
+policy law keeps its own tracker (``companion.guidance.PpoGuidance``), fed the pad it is
+shown each step; the env one fed the pad its policy sees (tested to agree). The
+companion's hold ticks feed it nothing: after a hold the fit sees one long step and
+reads the deck as less regular for its 20 s memory.
+
+``deckcrestt29-v2``, 29 values: the fields of ``deckcrestt29-v1``, fitted on the schedule
+``v2``: every 0.2 s, on 6, 8, ... 20 s of positions. The crest moves in smaller steps and
+from a longer memory sooner: the crest-hover teacher lands the paper case 89.0 % on
+``v1``'s schedule, 93.0 % on this one (docs/training_log.md).
 
 Action (paper Eq. 12)
 ---------------------
@@ -139,6 +144,7 @@ class Layout:
 
     name: str
     fields: tuple[tuple[str, int, float], ...]  # (field name, width, bound) in order
+    crest_fit: str = "v1"  # how ``deck_crest`` is fitted: a schedule of vsqp_common.crest_fit.SCHEDULES
 
     @property
     def size(self) -> int:
@@ -192,6 +198,7 @@ LAYOUTS: dict[str, Layout] = {
     "deckhistcmd26-v1": Layout("deckhistcmd26-v1", _PAPER + _DECK + _HIST + _CMD),
     "deckhistcmdt27-v1": Layout("deckhistcmdt27-v1", _PAPER + _DECK + _HIST + _CMD + _TIME),
     "deckcrestt29-v1": Layout("deckcrestt29-v1", _PAPER + _DECK + _HIST + _CMD + _TIME + _CREST),
+    "deckcrestt29-v2": Layout("deckcrestt29-v2", _PAPER + _DECK + _HIST + _CMD + _TIME + _CREST, crest_fit="v2"),
 }
 DEFAULT_LAYOUT = "paper9-v1"
 

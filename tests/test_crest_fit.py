@@ -10,7 +10,7 @@ from companion.observation import get_layout
 from companion.policy import Policy
 from training.env import LandingCore
 from training.evaluate import scenario_config
-from vsqp_common.crest_fit import MIN_FIT_S, NOT_FITTED_RMS_M, REFIT_EVERY, CrestTracker, fit_crest
+from vsqp_common.crest_fit import MIN_FIT_S, NOT_FITTED_RMS_M, SCHEDULES, CrestTracker, fit_crest
 
 
 @pytest.mark.parametrize("omega", [0.5, 0.8, 1.01, 1.3])
@@ -29,15 +29,16 @@ def test_the_crest_of_a_two_harmonic_deck_on_a_random_walk(omega):
     assert rms[0] == pytest.approx(0.01, abs=0.003)  # the walk's steps, all the fit leaves
 
 
-def test_the_tracker_says_nothing_fitted_until_it_has_seen_enough():
-    tr = CrestTracker(2, 0.1)
+@pytest.mark.parametrize("schedule", sorted(SCHEDULES))
+def test_the_tracker_says_nothing_fitted_until_it_has_seen_enough(schedule):
+    tr = CrestTracker(2, 0.1, SCHEDULES[schedule])
     t = 0.0
     for _ in range(int(MIN_FIT_S / 0.1) - 1):
         tr.push(np.array([np.sin(t), 0.0]))
         t += 0.1
         assert np.all(tr.features()[:, 1] == NOT_FITTED_RMS_M)
     assert tr.features()[0, 0] == pytest.approx(tr.buf[:, 0].max() - tr.buf[0, 0])  # the highest seen, live
-    for _ in range(REFIT_EVERY):
+    for _ in range(SCHEDULES[schedule].refit_every):
         tr.push(np.array([np.sin(t), 0.0]))
         t += 0.1
     assert tr.features()[0, 1] < 0.01  # fitted: a sine, to the step
@@ -46,8 +47,9 @@ def test_the_tracker_says_nothing_fitted_until_it_has_seen_enough():
     assert tr.features()[0, 1] == NOT_FITTED_RMS_M and tr.buf[-1, 0] == 5.0
 
 
-def test_the_env_and_the_policy_law_see_the_same_fitted_crest():
-    layout = get_layout("deckcrestt29-v1")
+@pytest.mark.parametrize("name", ["deckcrestt29-v1", "deckcrestt29-v2"])
+def test_the_env_and_the_policy_law_see_the_same_fitted_crest(name):
+    layout = get_layout(name)
     n = 4
     cfg = replace(scenario_config("paper", judge="step-end"), observation=layout.name)
     core = LandingCore(n, cfg, seeds=list(range(n)))
@@ -64,3 +66,20 @@ def test_the_env_and_the_policy_law_see_the_same_fitted_crest():
         seen = law.observe(core.seen())
         np.testing.assert_allclose(seen[:, crest], core.obs[:, crest], atol=1e-5)
         core.step(np.zeros((n, 3)))
+
+
+def test_a_finer_schedule_refits_sooner_and_on_more_of_the_deck():
+    """After 11-13 s of a deck v1 fits its last 10 s every 5 samples, v2 its last 10 or 12 s
+    every 2: over the last 2 s v2's crest moves at each of its refits, v1's at its own."""
+    t = 0.1 * np.arange(130)
+    up = 0.8 * np.sin(0.7 * t) + 0.003 * np.arange(130) ** 0.5
+    seen = {}
+    for name in ("v1", "v2"):
+        tr = CrestTracker(1, 0.1, SCHEDULES[name])
+        crests = []
+        for u in up:
+            tr.push(np.array([u]))
+            crests.append(tr.cached[0, 0] if tr.features()[0, 1] < NOT_FITTED_RMS_M else np.nan)
+        seen[name] = np.array(crests)
+    changes = {name: np.count_nonzero(np.diff(c[-20:])) for name, c in seen.items()}
+    assert 3 <= changes["v1"] <= 4 and 9 <= changes["v2"] <= 10

@@ -1,23 +1,20 @@
-"""The crest-hover study (tools/deck_wait_study.py): its fit, and a small run of it."""
+"""The crest-hover study (tools/deck_wait_study.py): its laws, and a small run of it (the fit
+itself: tests/test_crest_fit.py)."""
 
 import numpy as np
 import pytest
 
+from companion.guidance import CrestHover
 from tools import deck_wait_study as study
+from vsqp_common.crest_fit import NOT_FITTED_RMS_M
 
 
-@pytest.mark.parametrize("omega", [0.3, 0.8, 1.3])
-def test_the_fit_finds_the_crest_of_a_two_harmonic_deck_under_a_drift(omega):
-    """Two harmonics (the paper's model, second harmonic at 0.2 of the first) on a steady
-    drift, 20 s at 10 Hz: the fitted crest is within 1 cm of the wave's highest point."""
-    law = study.FitHover(1)
-    t = -0.1 * np.arange(law.size)  # newest first
-    phase, phase2 = 1.1, -0.4
-    up = 0.8 * np.sin(omega * t + phase) + 0.16 * np.sin(2 * omega * t + phase2) + 0.02 * t
-    theta = np.linspace(0.0, 2 * np.pi, 2000)
-    crest = (0.8 * np.sin(theta + phase) + 0.16 * np.sin(2 * theta + phase2)).max()
-    rise = law.rise_m(up[:, None])[0]
-    assert up[0] + rise == pytest.approx(crest, abs=0.01)
+def test_the_fit_law_is_the_teachers_hover_on_every_deck():
+    """The study's fit law never rides: the teacher with no deck irregular enough."""
+    law = study.fit_hover(3)
+    rms = np.array([0.001, 0.5, NOT_FITTED_RMS_M])
+    assert law.hovers(None, rms).all()
+    assert not CrestHover(3).hovers(None, rms)[1]
 
 
 def test_the_study_prints_a_row_per_law_and_scenario(capsys):

@@ -78,6 +78,20 @@ def test_baseline_names():
         make_guidance("lqr", 2)
 
 
+def test_the_crest_teacher_hovers_over_a_regular_deck_softer_than_its_first_version():
+    """On the paper's deck the crest-hover law waits for the deck to come up: the vehicle's
+    own speed at touchdown is a fraction of pid-rel's, and the v2 fit with its 3 cm margin
+    lands softer and more often than v1's 1 cm under (on 40 episodes: 95 / 82.5 % and a mean
+    v_dz of 0.042 / 0.074 m/s, pid-rel 0.405, when written)."""
+    cfg = scenario_config("paper")
+    runs = {g: summarise(run_episodes(g, cfg, 40, seed=0)[0]) for g in ("crest-hover", "crest-hover-v1", "pid-rel")}
+    vdz = {g: s["v_dz"]["mean"] for g, s in runs.items()}
+    assert vdz["crest-hover"] < 0.3 * vdz["pid-rel"]
+    assert vdz["crest-hover"] < vdz["crest-hover-v1"]
+    assert runs["crest-hover"]["success_rate"] > runs["crest-hover-v1"]["success_rate"]
+    assert make_guidance("crest-hover-v1", 1).fit == "v1" and make_guidance("crest-hover", 1).fit == "v2"
+
+
 def test_demo_runs(capsys):
     demo.main(["--episodes", "5", "--record", "/nonexistent.csv"])
     out = capsys.readouterr().out

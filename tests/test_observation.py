@@ -11,6 +11,7 @@ from companion.observation import (
     build_observation,
     get_layout,
 )
+from vsqp_common.crest_fit import SCHEDULES
 
 RNG = np.random.default_rng(3)
 
@@ -87,7 +88,10 @@ def test_layout_sizes_and_unknown_layout():
         "deckhistcmd26-v1": 26,
         "deckhistcmdt27-v1": 27,
         "deckcrestt29-v1": 29,
+        "deckcrestt29-v2": 29,
     }
+    assert {lay.crest_fit for lay in LAYOUTS.values()} <= set(SCHEDULES)  # each names a known fit schedule
+    assert LAYOUTS["deckcrestt29-v2"].fields == LAYOUTS["deckcrestt29-v1"].fields
     with pytest.raises(ValueError, match="unknown observation layout"):
         get_layout("paper10")
 

@@ -54,7 +54,7 @@ from companion.observation import (
 )
 from companion.policy import Policy, PolicyFileError, load_policy
 from tools.loop_check import LoopCheckError, read_rows, report
-from vsqp_common.crest_fit import CrestTracker
+from vsqp_common.crest_fit import SCHEDULES, CrestTracker
 
 AXES = "ned"
 DT_S = 0.1  # the env's guidance step: its beacon fix and filter update
@@ -149,7 +149,7 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
         sent[j + 1 :, j] = logged[: len(logged) - j - 1]
     rows, seen_obs, fix_age, pad_err = [], [], [], []
     crest = lay.has("deck_crest")
-    seen_deck = CrestTracker(1, CREST_SAMPLE_S) if crest else None  # as PpoGuidance keeps it
+    seen_deck = CrestTracker(1, CREST_SAMPLE_S, SCHEDULES[lay.crest_fit]) if crest else None  # as PpoGuidance keeps it
     i = 0
     for k, (wall, now) in enumerate(zip(g["wall_s"], g["t_s"], strict=True)):
         while i < len(msgs) and msgs[i]._timestamp <= wall:
@@ -174,7 +174,7 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
     env_k = env_like_kinematics(tr, t)
     env_fitted = None
     if crest:  # the env's tracker, fed the truth's pad at the same steps
-        env_deck = CrestTracker(1, CREST_SAMPLE_S)
+        env_deck = CrestTracker(1, CREST_SAMPLE_S, SCHEDULES[lay.crest_fit])
         env_fitted = np.zeros((len(idx), 2))
         for j, up in enumerate(-env_k.pad_pos_ned_m[:, 2]):
             env_deck.push(np.array([up]))

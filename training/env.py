@@ -122,7 +122,7 @@ from sitl.ship import PadState, PaperShipConfig, make_ship
 from sitl.vehicle import VehicleBatch
 from training.rewards import POS_H, RewardConfig, distances, step_reward
 from vsqp_common.config import strict_from_dict
-from vsqp_common.crest_fit import CrestTracker
+from vsqp_common.crest_fit import SCHEDULES, CrestTracker
 
 _NO_INFO = MappingProxyType({})
 OUTCOMES = ("landed", "crashed", "out_of_bounds", "timeout", "aborted")
@@ -333,8 +333,9 @@ class LandingCore:
         depth = int(self.heave_lags.max()) + MAX_DELAY_STEPS + 1 if self.heave_lags.size else 0
         self.heave_buf = np.zeros((depth, self.n))
         self.sent = np.zeros((self.n, CMD_HISTORY, 3)) if self.layout.has("prev_cmd_ned") else None  # newest first
-        # The deck's last 20 s, fitted for the next crest (the deckcrest layouts; experimental).
-        self.crest = CrestTracker(self.n, cfg.dt_s) if self.layout.has("deck_crest") else None
+        # The deck's last 20 s, fitted for the next crest (the deckcrest layouts).
+        has_crest = self.layout.has("deck_crest")
+        self.crest = CrestTracker(self.n, cfg.dt_s, SCHEDULES[self.layout.crest_fit]) if has_crest else None
         self.rngs: list[np.random.Generator] = []
         self.seed(seeds)
 

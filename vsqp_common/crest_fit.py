@@ -12,6 +12,7 @@ law's, fed the same positions) and gives both numbers as the ``deck_crest`` obse
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -19,26 +20,51 @@ import numpy as np
 OMEGAS_RAD_S = np.arange(0.14, 1.50, 0.04)
 MEMORY_S = 20.0
 MIN_FIT_S = 6.0
-FIT_LENGTHS_S = (MIN_FIT_S, 10.0, 15.0, MEMORY_S)  # a deck is fitted on the longest it has
-REFIT_EVERY = 5  # samples between fits (0.5 s at 10 Hz): a crest moves slowly, a fit costs
 NOT_FITTED_RMS_M = 1.0
 _THETA = np.linspace(0.0, 2 * np.pi, 72, endpoint=False)[:, None]
 
 
-@lru_cache(maxsize=8)
+@dataclass(frozen=True)
+class FitSchedule:
+    """When a tracker fits, and on how much: every ``refit_every`` samples, each deck on
+    the longest of ``lengths_s`` it has seen since its reset (the first is ``MIN_FIT_S``,
+    the last ``MEMORY_S``). A fit costs: the fewer lengths and fits, the cheaper."""
+
+    refit_every: int
+    lengths_s: tuple[float, ...]
+
+
+SCHEDULES = {
+    # deckcrestt29-v1: every 0.5 s, on 6, 10, 15 or 20 s. Between 10 and 15 s of samples a
+    # deck is fitted on 10 s of them, and its crest jumps at each refit.
+    "v1": FitSchedule(5, (MIN_FIT_S, 10.0, 15.0, MEMORY_S)),
+    # deckcrestt29-v2 and the crest-hover teacher: every 0.2 s, on 6, 8, ... 20 s. The
+    # teacher lands the paper case 89.0 % on v1, 90.5 % on v1's refits with these
+    # lengths, 93.0 % on these (docs/training_log.md).
+    "v2": FitSchedule(2, tuple(float(s) for s in range(int(MIN_FIT_S), int(MEMORY_S) + 1, 2))),
+}
+
+
+@lru_cache(maxsize=32)
 def _normal_equations(length: int, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per grid frequency, the steps over ``length`` samples (newest first) ``(W, L-1, 5)``
-    and the inverses of their Gram matrices ``(W, 5, 5)``."""
+    """Per grid frequency, the steps over ``length`` samples (newest first) as one matrix
+    ``(W * 5, L-1)`` (a product with the data is one BLAS call) and the inverses of their
+    Gram matrices ``(W, 5, 5)``."""
     steps = _steps(-dt_s * np.arange(length), OMEGAS_RAD_S[:, None])
-    return steps, np.linalg.pinv(np.einsum("wlk,wlj->wkj", steps, steps))
+    flat = np.ascontiguousarray(steps.transpose(0, 2, 1).reshape(-1, length - 1))
+    return flat, np.linalg.pinv(steps.transpose(0, 2, 1) @ steps)
 
 
 def _steps(t: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """The steps between samples at times ``t`` (newest first) of [t, cos wt, sin wt,
     cos 2wt, sin 2wt], one frequency per row of ``omega`` ``(m, 1)``: ``(m, L-1, 5)``."""
     wt = omega * t
-    cols = [np.broadcast_to(t, wt.shape), np.cos(wt), np.sin(wt), np.cos(2 * wt), np.sin(2 * wt)]
-    basis = np.stack(cols, axis=2)
+    basis = np.empty((*wt.shape, 5))
+    basis[..., 0] = t
+    np.cos(wt, out=basis[..., 1])
+    np.sin(wt, out=basis[..., 2])
+    basis[..., 3] = 2.0 * basis[..., 1] ** 2 - 1.0  # cos 2wt, sin 2wt from the double angle: half the trig
+    basis[..., 4] = 2.0 * basis[..., 1] * basis[..., 2]
     return basis[:, :-1] - basis[:, 1:]
 
 
@@ -50,36 +76,39 @@ def fit_crest(samples_up_m: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.nda
     y = np.asarray(samples_up_m, dtype=float)
     dy = y[:-1] - y[1:]
     steps, inv = _normal_equations(len(y), float(dt_s))
-    g = np.einsum("wlk,ln->wkn", steps, dy)  # S^T y per frequency
-    c = np.einsum("wkj,wjn->wkn", inv, g)
+    n_omega = len(OMEGAS_RAD_S)
+    g = (steps @ dy).reshape(n_omega, 5, -1)  # S^T y per frequency
+    c = inv @ g
     res = np.einsum("ln,ln->n", dy, dy)[None, :] - np.einsum("wkn,wkn->wn", g, c)  # ||y - S c||^2
     cols = np.arange(y.shape[1])
-    best = np.clip(np.argmin(res, axis=0), 1, len(OMEGAS_RAD_S) - 2)
+    best = np.clip(np.argmin(res, axis=0), 1, n_omega - 2)
     r_lo, r_mid, r_hi = res[best - 1, cols], res[best, cols], res[best + 1, cols]
     curv = r_lo - 2 * r_mid + r_hi
     shift = np.where(curv > 0, 0.5 * (r_lo - r_hi) / np.where(curv > 0, curv, 1.0), 0.0)
     omega = OMEGAS_RAD_S[best] + np.clip(shift, -1.0, 1.0) * (OMEGAS_RAD_S[1] - OMEGAS_RAD_S[0])
     s = _steps(-float(dt_s) * np.arange(len(y)), omega[:, None])  # (n, L-1, 5)
-    gram = np.einsum("nlk,nlj->nkj", s, s) + 1e-12 * np.eye(5)
-    gn = np.einsum("nlk,ln->nk", s, dy)
-    cb = np.linalg.solve(gram, gn[:, :, None])[:, :, 0].T  # (5, n)
-    fitted = np.einsum("nlk,kn->ln", s, cb)
+    st = s.transpose(0, 2, 1)
+    gram = st @ s + 1e-12 * np.eye(5)
+    gn = st @ dy.T[:, :, None]  # (n, 5, 1)
+    cb = np.linalg.solve(gram, gn)  # (n, 5, 1)
+    rms = np.sqrt(np.mean((dy.T - (s @ cb)[:, :, 0]) ** 2, axis=1))
+    cb = cb[:, :, 0].T  # (5, n)
     wave = cb[1] * np.cos(_THETA) + cb[2] * np.sin(_THETA) + cb[3] * np.cos(2 * _THETA) + cb[4] * np.sin(2 * _THETA)
-    rms = np.sqrt(np.mean((dy - fitted) ** 2, axis=0))
     return wave.max(axis=0) - wave[0], rms
 
 
 class CrestTracker:
     """The last MEMORY_S of N decks' up-positions; a reset fills a deck's memory with its
-    position then (no steps: nothing fitted until it moves)."""
+    position then (no steps: nothing fitted until it moves). Fitted as ``schedule`` says."""
 
-    def __init__(self, n: int, dt_s: float):
+    def __init__(self, n: int, dt_s: float, schedule: FitSchedule):
         self.dt_s = float(dt_s)
+        self.schedule = schedule
         self.buf = np.zeros((int(round(MEMORY_S / dt_s)), n))
         self.fresh = np.ones(n, dtype=bool)  # reset: filled at the next push
         self.count = np.zeros(n, dtype=int)  # samples since the reset
         self.fitted_at = np.full(n, -1)  # the count at the last fit (-1: none since the reset)
-        self.cached = np.zeros((n, 2))  # the crest's height and the rms, refitted every REFIT_EVERY samples
+        self.cached = np.zeros((n, 2))  # the crest's height and the rms of the last fit
 
     def reset(self, index: np.ndarray | slice) -> None:
         self.fresh[index] = True
@@ -100,11 +129,11 @@ class CrestTracker:
 
     def features(self, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
         """``(n, 2)``: the fitted crest's height over the newest position, the fit's rms (m),
-        both of the last fit (every REFIT_EVERY samples). Before MIN_FIT_S of samples: the
+        both of the last fit (every ``schedule.refit_every`` samples). Before MIN_FIT_S of samples: the
         highest seen, and an rms of NOT_FITTED_RMS_M (nothing is known of the deck yet)."""
         idx = np.arange(self.buf.shape[1])[rows]
         since = self.count[idx] - self.fitted_at[idx]
-        due = idx[(self.fitted_at[idx] < 0) | (since >= REFIT_EVERY)]  # first after a reset, then every REFIT_EVERY
+        due = idx[(self.fitted_at[idx] < 0) | (since >= self.schedule.refit_every)]  # first after a reset
         self.fitted_at[due] = self.count[due]
         if due.size:
             fit = self._fit(due)
@@ -125,7 +154,7 @@ class CrestTracker:
         rise = buf.max(axis=0) - buf[0]
         rms = np.full(len(count), NOT_FITTED_RMS_M)
         # each deck fitted on its newest samples since its reset, in a few lengths
-        lengths = [round(s / self.dt_s) for s in FIT_LENGTHS_S if round(s / self.dt_s) <= len(buf)]
+        lengths = [round(s / self.dt_s) for s in self.schedule.lengths_s if round(s / self.dt_s) <= len(buf)]
         for i, length in enumerate(lengths):
             longer = lengths[i + 1] if i + 1 < len(lengths) else np.inf
             pick = np.flatnonzero((count >= length) & (count < longer))

@@ -1,5 +1,5 @@
 # From scratch with the fitted crest in the observation (deckcrestt29-v1): the actor first
-# imitates the crest-hover teacher (companion.guidance.CrestHover: hover under the fitted
+# imitates the crest-hover-v1 teacher (companion.guidance.CrestHoverV1: hover under the fitted
 # next crest where the fit explains the deck, pid-rel elsewhere; run.warm_start), the
 # critic learns alone, then PPO in three stages as training/configs/scratch.yaml's:
 #   1. a lenient reward (crash 5, touchdown penalties 5 |v_dz| + 5 |v_rel_z|);
@@ -24,7 +24,7 @@ run:
   eval_episodes: 200
   eval_scenarios: [paper, 'seastate:5']
   critic_warmup_steps: 500000
-  warm_start: crest-hover
+  warm_start: crest-hover-v1
   warm_start_steps: 250000
   warm_start_epochs: 20
   stages:
