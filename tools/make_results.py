@@ -300,8 +300,8 @@ def main(argv: list[str] | None = None) -> int:
             "cannot keep its speed-up, every landing there ended in an abort on a falsely stale state (4 of 4, "
             "2026-12-16). On the paper's model compare the clean-link cell of `docs/reliability.md` with (a) "
             "above. The policy column says whether the file was flown with the shipped policy (its config "
-            "digest, which `tools.agreement` records) or an earlier one: a real-time run of 50 landings takes "
-            "about 50 minutes.",
+            "digest, which `tools.agreement` records) or an earlier one: a real-time run of 50 landings took "
+            "1,177 s on 2026-12-17.",
         ]
         if any("judge" not in a["eval"] for _, a in rows):
             note = "The `vsqp-eval` rows of a file without a `judge` field judge the touchdown at the step's end."
