@@ -253,7 +253,9 @@ def main(argv: list[str] | None = None) -> int:
             f"({parts}; run directories {', '.join(r['run'] for r in stages)}). "
             "Reproduce from scratch, in order: "
             + "; then ".join(r["command"] for r in stages)
-            + ". The shipped file is the last run's `policy.npz`.",
+            + ". The shipped file is the last run's `policy.npz`. Code newer than the runs can give another "
+            "file from the same commands: since the crest fit's rewrite these give a sibling of the shipped "
+            'file, not the file (docs/training_log.md, "The shipped recipe run again on the faster fit").',
         ]
         if recorded:
             lines += [
