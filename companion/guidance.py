@@ -213,10 +213,7 @@ class PpoGuidance:
             self._crest.reset(index)
 
     def observe(self, k: Kinematics) -> np.ndarray:
-        crest = None
-        if self._crest is not None:
-            self._crest.push(-k.pad_pos_ned_m[:, D])
-            crest = self._crest.features()
+        crest = None if self._crest is None else self._crest.update(-k.pad_pos_ned_m[:, D])
         return build_observation(self.policy.layout, *k, self._sent, self._elapsed_s, deck_crest=crest)
 
     def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
@@ -273,8 +270,7 @@ class CrestHover:
     def deck_crest(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray]:
         """The next crest's height over the pad now and the fit's rms (``NOT_FITTED_RMS_M``
         before a fit), from the tracker fed the pad a sample a call."""
-        self._crest.push(-k.pad_pos_ned_m[:, D])
-        rise, rms = self._crest.features().T
+        rise, rms = self._crest.update(-k.pad_pos_ned_m[:, D]).T
         return rise, rms
 
     def hovers(self, k: Kinematics, rms: np.ndarray) -> np.ndarray:
@@ -320,12 +316,23 @@ BASELINES = {"pid-rel": PidRel, "pid-abs": PidAbs, "crest-hover": CrestHover, "c
 GUIDANCE_NAMES = ("ppo", "ppo:PATH", *BASELINES)
 
 
-def make_guidance(name: str, n: int, policy: Policy | None = None) -> GuidanceLaw:
-    """``ppo`` (the shipped policy, or ``policy``), ``ppo:PATH``, ``pid-rel``, ``pid-abs``."""
+def guidance_policy(name: str) -> Policy | None:
+    """The policy file a guidance name flies: the shipped one for ``ppo``, PATH's for
+    ``ppo:PATH``; None for a baseline."""
     if name == "ppo":
-        return PpoGuidance(policy if policy is not None else load_policy(), n)
+        return load_policy()
     if name.startswith("ppo:"):
-        return PpoGuidance(load_policy(name[4:]), n)
+        return load_policy(name[4:])
+    return None
+
+
+def make_guidance(name: str, n: int, policy: Policy | None = None) -> GuidanceLaw:
+    """``ppo`` (the shipped policy, or ``policy``), ``ppo:PATH``, or a baseline's name."""
+    if name == "ppo" and policy is not None:
+        return PpoGuidance(policy, n)
+    flown = guidance_policy(name)
+    if flown is not None:
+        return PpoGuidance(flown, n)
     try:
         return BASELINES[name](n)
     except KeyError:

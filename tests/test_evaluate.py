@@ -3,7 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from companion.guidance import Kinematics, PidAbs, PidRel, make_guidance
+from companion.guidance import Kinematics, PidAbs, PidRel, guidance_policy, make_guidance
+from companion.policy import SHIPPED_POLICY, load_policy
+from tools import agreement
 from training import demo
 from training.evaluate import format_summary, run_episodes, scenario_config, summarise
 
@@ -90,6 +92,15 @@ def test_the_crest_teacher_hovers_over_a_regular_deck_softer_than_its_first_vers
     assert vdz["crest-hover"] < vdz["crest-hover-v1"]
     assert runs["crest-hover"]["success_rate"] > runs["crest-hover-v1"]["success_rate"]
     assert make_guidance("crest-hover-v1", 1).fit == "v1" and make_guidance("crest-hover", 1).fit == "v2"
+
+
+def test_a_guidance_name_says_which_policy_file_it_flies():
+    shipped = load_policy()
+    assert guidance_policy("pid-rel") is None and guidance_policy("crest-hover") is None
+    assert guidance_policy("ppo").config_digest == shipped.config_digest
+    assert guidance_policy(f"ppo:{SHIPPED_POLICY}").config_digest == shipped.config_digest
+    assert make_guidance("ppo", 1, policy=shipped).policy is shipped
+    assert agreement.policy_digest("ppo") == shipped.config_digest and agreement.policy_digest("pid-abs") is None
 
 
 def test_demo_runs(capsys):

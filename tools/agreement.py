@@ -22,7 +22,7 @@ from pathlib import Path
 
 from companion.app import CompanionConfig
 from companion.cli import run as fly
-from companion.policy import load_policy
+from companion.guidance import guidance_policy
 from tools.demo import free_port, start_sitl
 from training.evaluate import run_episodes, scenario_config, summarise
 from vsqp_common.files import write_json_atomic
@@ -54,11 +54,8 @@ def sitl_episode(record: Path, seed: int, guidance: str, speedup: float, extra: 
 def policy_digest(guidance: str) -> str | None:
     """The config digest of the policy file a ``ppo`` guidance flies (None for the baselines):
     which policy a saved agreement was measured on."""
-    if guidance == "ppo":
-        return load_policy().config_digest
-    if guidance.startswith("ppo:"):
-        return load_policy(guidance[4:]).config_digest
-    return None
+    policy = guidance_policy(guidance)
+    return None if policy is None else policy.config_digest
 
 
 def main(argv: list[str] | None = None) -> int:

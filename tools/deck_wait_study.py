@@ -111,8 +111,7 @@ def crest_error_m(scenario: str, episodes: int, seed: int, watch_s: float = 16.0
         tracker.push(-core.seen().pad_pos_ned_m[:, D])
         core.step(accel_to_action(-core.vehicle.vel_ned_m_s))  # the vehicle's speed damped out: it stays put
     pad_up = -core.seen().pad_pos_ned_m[:, D]
-    tracker.push(pad_up)
-    crest = pad_up + tracker.features()[:, 0]
+    crest = pad_up + tracker.update(pad_up)[:, 0]
     return crest - oracle_crest_up_m(core), core.ship.omega_rad_s[0, :, D] / (2 * np.pi)
 
 

@@ -158,10 +158,7 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
         kin = comp.kinematics(now)
         if kin is not None:
             rows.append(k)
-            fitted = None
-            if seen_deck is not None:
-                seen_deck.push(-kin.pad_pos_ned_m[:, 2])
-                fitted = seen_deck.features()
+            fitted = None if seen_deck is None else seen_deck.update(-kin.pad_pos_ned_m[:, 2])
             seen_obs.append(build_observation(lay, *kin, sent[k : k + 1], np.array([DT_S * k]), deck_crest=fitted)[0])
             fix_age.append(now - comp.ship.last.t_s)
             pad_err.append(kin.pad_vel_ned_m_s[0, 2] - np.interp(now, tr["t_s"], tr["pad_vel_d"]))
@@ -177,8 +174,7 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
         env_deck = CrestTracker(1, CREST_SAMPLE_S, SCHEDULES[lay.crest_fit])
         env_fitted = np.zeros((len(idx), 2))
         for j, up in enumerate(-env_k.pad_pos_ned_m[:, 2]):
-            env_deck.push(np.array([up]))
-            env_fitted[j] = env_deck.features()[0]
+            env_fitted[j] = env_deck.update(np.array([up]))[0]
     env_obs = build_observation(lay, *env_k, sent[idx], DT_S * idx.astype(float), deck_crest=env_fitted)
     obs = np.array(seen_obs, dtype=np.float32)
     cmd_seen, cmd_env = command_of(policy, obs), command_of(policy, env_obs)

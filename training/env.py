@@ -414,8 +414,7 @@ class LandingCore:
         crest = None
         if self.crest is not None:
             self.crest.reset(index)
-            self.crest.push(-k.pad_pos_ned_m[:, D], index)
-            crest = self.crest.features(index)
+            crest = self.crest.update(-k.pad_pos_ned_m[:, D], index)
         self.obs[index] = build_observation(self.layout, *k, sent, self.t_s[index], deck_crest=crest)
 
     def _draw_step_noise(self, index: np.ndarray) -> None:
@@ -623,10 +622,7 @@ class LandingCore:
         if cfg.link_randomised:
             self._push_seen()
         k = self.seen()
-        crest = None
-        if self.crest is not None:
-            self.crest.push(-k.pad_pos_ned_m[:, D])
-            crest = self.crest.features()
+        crest = None if self.crest is None else self.crest.update(-k.pad_pos_ned_m[:, D])
         build_observation(self.layout, *k, self.sent, self.t_s, out=self.obs, deck_crest=crest)
         return {
             "reward": reward,

@@ -127,6 +127,11 @@ class CrestTracker:
         self.buf[1:, old] = self.buf[:-1, old]
         self.buf[0, old] = up[~fresh]
 
+    def update(self, up_m: np.ndarray, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """:meth:`push` the newest positions, then the :meth:`features` of the same decks."""
+        self.push(up_m, rows)
+        return self.features(rows)
+
     def features(self, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
         """``(n, 2)``: the fitted crest's height over the newest position, the fit's rms (m),
         both of the last fit (every ``schedule.refit_every`` samples). Before MIN_FIT_S of samples: the
