@@ -20,6 +20,10 @@ key                    content
 ``horizontal``         optional: who flies N and E, ``policy`` (absent: the network)
                        or ``pd-v1`` (``companion.observation.horizontal_pd``; the
                        network's N and E outputs are ignored). Since 2026-12-16.
+``trim_rel_pos_m``     optional: the network's horizontal trim, m N E (absent: zero).
+                       The network is shown the relative position plus the trim, so
+                       the offset from the pad centre that it settles at (measured by
+                       ``python -m training.trim``) falls on the centre. Since 2026-12-17.
 =====================  ==============================================================
 
 The forward pass is SB3's deterministic ``predict``: normalise, MLP, action mean,
@@ -37,11 +41,13 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.observation import ACCEL_LIMIT_NED_M_S2, ACTION_DIM, check_horizontal, get_layout
+from companion.observation import ACCEL_LIMIT_NED_M_S2, ACTION_DIM, REL_POS, check_horizontal, get_layout
 
 FORMAT = "vsqp-policy-v1"
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
 SHIPPED_POLICY = Path(__file__).resolve().parent / "policies" / "default.npz"
+TRIM_LIMIT_M = 0.5  # a larger horizontal trim is not a trim: the file is refused
+NO_TRIM = (0.0, 0.0)
 
 
 class PolicyFileError(ValueError):
@@ -67,6 +73,8 @@ class Policy:
     """The trained exploration noise (files since 2026-12-16), for a fine-tune; None if absent."""
     horizontal: str = "policy"
     """Who flies north and east (``companion.observation.HORIZONTAL_LAWS``)."""
+    trim_rel_pos_m: tuple[float, float] = NO_TRIM
+    """Added to the relative position N and E the network is shown (the module's table)."""
 
     def __post_init__(self) -> None:
         try:
@@ -88,15 +96,38 @@ class Policy:
             arrays = (*arrays, self.log_std)
         if not all(np.all(np.isfinite(a)) for a in arrays) or np.any(self.obs_var < 0):
             raise PolicyFileError(f"{self.path}: non-finite weights or normalisation")
+        trim = np.asarray(self.trim_rel_pos_m, dtype=np.float64)
+        if trim.shape != (2,) or not np.all(np.abs(trim) <= TRIM_LIMIT_M):  # NaN fails the test too
+            why = f"trim_rel_pos_m {trim.tolist()} is not 2 values within {TRIM_LIMIT_M} m"
+            raise PolicyFileError(f"{self.path}: {why}")
+        object.__setattr__(self, "trim_rel_pos_m", (float(trim[0]), float(trim[1])))
+        centre = self.obs_mean.copy()  # the input the normalisation subtracts, the trim folded in
+        centre[REL_POS][:2] -= trim
+        object.__setattr__(self, "_centre", centre)
         object.__setattr__(self, "_inv_std", 1.0 / np.sqrt(self.obs_var + self.obs_eps))
         object.__setattr__(self, "_act", ACTIVATIONS[self.activation])
+
+    @property
+    def identity(self) -> str:
+        """Which policy flies: its training config's digest, and its trim where it has one
+        (a trimmed file's network flies the same, elsewhere over the pad)."""
+        if self.trim_rel_pos_m == NO_TRIM:
+            return self.config_digest
+        n, e = self.trim_rel_pos_m
+        return f"{self.config_digest} trim {n:+.4f} {e:+.4f}"
+
+    @property
+    def obs_centre(self) -> np.ndarray:
+        """What :meth:`normalise` subtracts: ``obs_mean`` with the trim folded in."""
+        return self._centre.copy()
 
     @property
     def obs_size(self) -> int:
         return self.obs_mean.shape[0]
 
     def normalise(self, obs: np.ndarray) -> np.ndarray:
-        x = (np.asarray(obs, dtype=np.float64) - self.obs_mean) * self._inv_std
+        """The network's input: the trimmed observation, normalised and clipped."""
+        x = (np.asarray(obs, dtype=np.float64) - self._centre) * self._inv_std
         return np.clip(x, -self.obs_clip, self.obs_clip)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -127,6 +158,8 @@ def save_policy(path: str | Path, policy: Policy) -> Path:
         "config_json": np.array(policy.config_json),
         "horizontal": np.array(policy.horizontal),
     }
+    if policy.trim_rel_pos_m != NO_TRIM:
+        arrays["trim_rel_pos_m"] = np.asarray(policy.trim_rel_pos_m, dtype=np.float64)
     if policy.log_std is not None:
         arrays["log_std"] = np.asarray(policy.log_std, dtype=np.float32)
     for i, (w, b) in enumerate(zip(policy.weights, policy.biases, strict=True)):
@@ -185,6 +218,9 @@ def load_policy(path: str | Path = SHIPPED_POLICY) -> Policy:
             path=str(path),
             log_std=data["log_std"].astype(np.float64) if "log_std" in data else None,
             horizontal=str(data["horizontal"]) if "horizontal" in data else "policy",
+            trim_rel_pos_m=tuple(np.atleast_1d(data["trim_rel_pos_m"]).tolist())
+            if "trim_rel_pos_m" in data
+            else NO_TRIM,
         )
     except KeyError as exc:
         raise PolicyFileError(f"{path}: missing entry {exc.args[0]!r}") from None

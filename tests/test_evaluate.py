@@ -100,7 +100,7 @@ def test_a_guidance_name_says_which_policy_file_it_flies():
     assert guidance_policy("ppo").config_digest == shipped.config_digest
     assert guidance_policy(f"ppo:{SHIPPED_POLICY}").config_digest == shipped.config_digest
     assert make_guidance("ppo", 1, policy=shipped).policy is shipped
-    assert agreement.policy_digest("ppo") == shipped.config_digest and agreement.policy_digest("pid-abs") is None
+    assert agreement.policy_digest("ppo") == shipped.identity and agreement.policy_digest("pid-abs") is None
 
 
 def test_demo_runs(capsys):

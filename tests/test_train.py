@@ -227,7 +227,7 @@ def test_a_policy_file_widens_to_the_timed_layout_acting_as_before(tmp_path, net
     obs[:, 26] = np.random.default_rng(6).uniform(0.0, 40.0, 500)
     sb3, _ = model.predict(vec.normalize_obs(obs), deterministic=True)
     np.testing.assert_allclose(sb3, shipped.act(obs[:, :26]), atol=1e-5)
-    np.testing.assert_array_equal(vec.obs_rms.mean[:26], shipped.obs_mean)
+    np.testing.assert_array_equal(vec.obs_rms.mean[:26], shipped.obs_centre)  # its trim folded in
     assert vec.obs_rms.mean[26] > 2.0 and vec.obs_rms.var[26] > 4.0
     first, second = train._actor_linears(model)[:2]
     new_units = first.weight[64:].detach()

@@ -52,10 +52,11 @@ def sitl_episode(record: Path, seed: int, guidance: str, speedup: float, extra: 
 
 
 def policy_digest(guidance: str) -> str | None:
-    """The config digest of the policy file a ``ppo`` guidance flies (None for the baselines):
-    which policy a saved agreement was measured on."""
+    """The identity (``Policy.identity``: config digest and trim) of the policy file a
+    ``ppo`` guidance flies (None for the baselines): which policy a saved agreement was
+    measured on."""
     policy = guidance_policy(guidance)
-    return None if policy is None else policy.config_digest
+    return None if policy is None else policy.identity
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -280,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
             "| file | policy | speed-up | loop | success | mean v_rel_z | mean v_dz | mean ttc | gap in mean v_rel_z |",
             "|---|---|---:|---|---:|---:|---:|---:|---:|",
         ]
-        shipped_digest = load_policy(args.policy).config_digest
+        shipped_digest = load_policy(args.policy).identity
         for f, a in rows:
             for name, key in (("SITL + companion", "sitl"), ("vsqp-eval", "eval")):
                 x = a[key]
@@ -302,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
             "cannot keep its speed-up, every landing there ended in an abort on a falsely stale state (4 of 4, "
             "2026-12-16). On the paper's model compare the clean-link cell of `docs/reliability.md` with (a) "
             "above. The policy column says whether the file was flown with the shipped policy (its config "
-            "digest, which `tools.agreement` records) or an earlier one: a real-time run of 50 landings took "
+            "digest and trim, which `tools.agreement` records) or an earlier one: a real-time run of 50 landings took "
             "1,177 s on 2026-12-17.",
         ]
         if any("judge" not in a["eval"] for _, a in rows):

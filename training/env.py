@@ -634,6 +634,7 @@ class LandingCore:
             "v_dz": np.abs(v_vel[:, D]),
             "v_rel_z": v_rel_z,
             "d_xy": d_xy,
+            "offset_ne_m": rel_pos[:, :D].copy(),
         }
 
     def _reached_deck(self, rel_pos: np.ndarray) -> np.ndarray:
@@ -646,7 +647,8 @@ class LandingCore:
 
     def episode_infos(self, index: np.ndarray, result: dict[str, np.ndarray]) -> list[dict[str, Any]]:
         """End-of-episode infos of the slots ``index``: ``outcome``, the DESIGN.md metrics
-        (NaN without a touchdown) and SB3's ``episode`` (return, length, time)."""
+        (NaN without a touchdown), ``offset_ne_m`` (the vehicle's N and E from the pad centre
+        at touchdown, NaN without one) and SB3's ``episode`` (return, length, time)."""
         touched = result["touchdown"][index]
         outcome = np.where(
             touched,
@@ -657,17 +659,27 @@ class LandingCore:
         columns = {key: (result[key][index] + nan).tolist() for key in ("v_dz", "v_rel_z", "d_xy")}
         t = self.t_s[index]
         columns["ttc"] = (t + nan).tolist()
+        offsets = (result["offset_ne_m"][index] + nan[:, None]).tolist()
         rows = zip(
             outcome,
             *columns.values(),
             self.returns[index].tolist(),
             self.steps[index].tolist(),
             t.tolist(),
+            offsets,
             strict=True,
         )
         return [
-            {"outcome": o, "v_dz": vdz, "v_rel_z": vrz, "d_xy": dxy, "ttc": ttc, "episode": {"r": r, "l": n, "t": tt}}
-            for o, vdz, vrz, dxy, ttc, r, n, tt in rows
+            {
+                "outcome": o,
+                "v_dz": vdz,
+                "v_rel_z": vrz,
+                "d_xy": dxy,
+                "ttc": ttc,
+                "offset_ne_m": off,
+                "episode": {"r": r, "l": n, "t": tt},
+            }
+            for o, vdz, vrz, dxy, ttc, r, n, tt, off in rows
         ]
 
 

@@ -145,12 +145,15 @@ class RunConfig:
     warm_start: str | None = None  # the law: pid-rel or pid-abs (None: a random actor, as PPO starts)
     warm_start_steps: int = 250_000  # env steps of the law's flying to imitate
     warm_start_epochs: int = 20  # passes of the fit over them
+    trim_episodes: int = 0  # >0: the export is trimmed (training.trim) on this many episodes per training ship
 
     def __post_init__(self) -> None:
         from companion.guidance import BASELINES
 
         if self.warm_start is not None and self.warm_start not in BASELINES:
             raise ValueError(f"warm_start must be one of {', '.join(BASELINES)}, got {self.warm_start!r}")
+        if self.trim_episodes < 0:
+            raise ValueError(f"trim_episodes must be 0 (no trim) or more, got {self.trim_episodes}")
 
 
 @dataclass(frozen=True)
@@ -322,7 +325,7 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
     that grows through an episode, as ``elapsed_s``, shows its range)."""
     import torch
 
-    from companion.policy import PolicyFileError, load_policy
+    from companion.policy import NO_TRIM, PolicyFileError, load_policy
 
     try:
         policy = load_policy(path)
@@ -350,7 +353,10 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
     if not vec.norm_obs or (policy.obs_clip, policy.obs_eps) != (float(vec.clip_obs), float(vec.epsilon)):
         raise ConfigError(f"{path}: its observation clip and epsilon differ from the config's ppo normalisation")
     rms = vec.obs_rms
-    rms.mean[: old.size], rms.var[: old.size], rms.count = policy.obs_mean, policy.obs_var, POLICY_FILE_RMS_COUNT
+    # the file's trim folded into the mean: the model acts as the file does; its export has no trim of its own
+    rms.mean[: old.size], rms.var[: old.size], rms.count = policy.obs_centre, policy.obs_var, POLICY_FILE_RMS_COUNT
+    if policy.trim_rel_pos_m != NO_TRIM:
+        print(f"{path}: its trim {list(policy.trim_rel_pos_m)} m is folded into the observation normalisation")
     if new.size > old.size:
         print(f"widening {path}: {old.size} -> {new.size} inputs")
         rms.mean[old.size :], rms.var[old.size :] = _new_inputs_stats(venv, policy.act, old.size, cfg.env.max_steps)
@@ -569,7 +575,19 @@ def run(
     steps = model.num_timesteps - start_steps
     model.save(str(out / "model.zip"))
     vec.save(str(out / "vecnormalize.pkl"))
-    export_policy(model, vec, cfg, out / "policy.npz")
+    policy = export_policy(model, vec, cfg, out / "policy.npz")
+    trim = None
+    if cfg.run.trim_episodes:
+        from companion.policy import save_policy
+        from training.trim import measure_trim
+
+        try:
+            trim, _ = measure_trim(policy, cfg.run.trim_episodes)
+        except ValueError as exc:  # a policy that never touches down has no offset to trim
+            print(f"not trimmed: {exc}")
+        else:
+            save_policy(out / "policy.npz", replace(policy, trim_rel_pos_m=trim))
+            print(f"trimmed the export by N {trim[0]:+.4f} E {trim[1]:+.4f} m (training.trim)")
     evaluations = evaluate_policy_file(out / "policy.npz", cfg)
     summary = {
         "steps": int(model.num_timesteps),
@@ -578,6 +596,7 @@ def run(
         "steps_per_s": steps / wall_s if wall_s > 0 else None,
         "config_digest": cfg.digest(),
         "warm_start": warm,  # the imitation's own env steps are not in steps_this_run
+        "trim_rel_pos_m": trim,
         "evaluations": evaluations,
     }
     write_json_atomic(out / "eval.json", summary)
