@@ -96,6 +96,17 @@ def test_linear_touchdown_penalties():
     assert reward(cfg, touchdown=True, landed=True) == pytest.approx(flight - 10 * 0.3 - 4 * 0.5 - 2 * 3.0)
 
 
+def test_the_descent_time_penalty_counts_only_over_its_height():
+    cfg = RewardConfig(combination="R1", high_time_penalty=0.1, high_height_m=2.0)
+    heights = np.array([8.0, 2.5, 2.0, 0.5])
+    n = heights.size
+    off, no = np.zeros(n, bool), RewardConfig(combination="R1")
+    args = (np.repeat(OLD, n, axis=1), np.repeat(NEW, n, axis=1), heights, np.repeat(NEW_VEL, n, axis=0))
+    rest = (np.full(n, 0.3), np.full(n, -0.2), off, off, off, off)
+    diff = step_reward(no, *args, *rest) - step_reward(cfg, *args, *rest)
+    np.testing.assert_allclose(diff, [0.1, 0.1, 0.0, 0.0])
+
+
 def test_batched_reward_applies_collision_only_where_touched():
     old = np.repeat(OLD, 3, axis=1)
     new = np.repeat(NEW, 3, axis=1)

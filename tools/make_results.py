@@ -188,8 +188,10 @@ def main(argv: list[str] | None = None) -> int:
 
     fig_dir = args.out / "results"
     lines = ["# Results: the shipped policy against the paper's PID baselines", ""]
+    trim = load_policy(args.policy).trim_rel_pos_m
+    trimmed = f", horizontal trim N {trim[0]:+.4f} E {trim[1]:+.4f} m (`training/trim.py`)" if any(trim) else ""
     lines.append(
-        f"Policy: `{args.policy}`. {args.episodes} episodes per scenario, seed {args.seed}; every "
+        f"Policy: `{args.policy}`{trimmed}. {args.episodes} episodes per scenario, seed {args.seed}; every "
         "guidance law meets the same episodes. Metrics as DESIGN.md (touchdown at <= 0.1 m above "
         f"the pad, {judged}. Statistics over every episode that touched down, crashes included)."
     )

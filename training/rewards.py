@@ -80,6 +80,8 @@ class RewardConfig:
     near_deck_k: float = 0.0  # every step: -near_deck_k |v_d,z| exp(-h / near_deck_height_m)
     near_deck_height_m: float = 1.0
     near_deck_rel_k: float = 0.0  # every step: -near_deck_rel_k |v_rel_z| exp(-h / near_deck_height_m)
+    high_time_penalty: float = 0.0  # every step the vehicle is over high_height_m above the pad: -this
+    high_height_m: float = 2.0  # (the time of the descent alone, not of the approach to the deck)
 
     def __post_init__(self) -> None:
         if self.combination not in COMBINATIONS:
@@ -191,4 +193,6 @@ def step_reward(
         reward -= cfg.timeout_penalty * timed_out
     if cfg.time_penalty:
         reward -= cfg.time_penalty
+    if cfg.high_time_penalty:
+        reward -= cfg.high_time_penalty * (height_m > cfg.high_height_m)
     return reward
