@@ -8,6 +8,10 @@
 # A new critic learns alone for 1M steps (62 rollouts of 16,384), then both train 999,424
 # steps (61 rollouts): on the validation episodes the later checkpoints landed faster and
 # crashed more (paper as the SITL 86.8-89.2 % at 3-4M steps against 92.4 %).
+# The export is trimmed (run.trim_episodes, training/trim.py: the offset from the pad centre the
+# network settles at, measured on the training ships, moved onto the centre). The shipped file was
+# trained before the key and trimmed afterwards by `python -m training.trim --policy FILE`, which
+# measures the same episodes.
 # Reproduce: vsqp-train --config training/configs/crest.yaml --out runs/crest
 #            vsqp-train --config training/configs/crest_tune.yaml --resume runs/crest/policy.npz --out runs/crest_tune
 #            vsqp-train --config training/configs/crest_contact.yaml --resume runs/crest_tune/policy.npz --out runs/crest_contact
@@ -30,3 +34,4 @@ run:
   eval_episodes: 200
   eval_scenarios: [paper, 'seastate:5']
   critic_warmup_steps: 1000000
+  trim_episodes: 200
