@@ -69,6 +69,9 @@ def test_the_trim_command_writes_the_file_or_names_the_problem(untrimmed, tmp_pa
     printed = capsys.readouterr().out
     assert "untrimmed:" in printed and "trimmed by N" in printed
     assert load_policy(out).trim_rel_pos_m != NO_TRIM and load_policy(src).trim_rel_pos_m == NO_TRIM
+    pd = save_policy(tmp_path / "pd.npz", replace(untrimmed, horizontal="pd-v1"))
+    assert trim.main(["--policy", str(pd), "--episodes", "1"]) == 2  # its PD flies N and E: nothing to trim
+    assert "pd.npz: its N and E are flown by pd-v1" in capsys.readouterr().err
     (tmp_path / "junk.npz").write_bytes(b"junk")
     assert trim.main(["--policy", str(tmp_path / "junk.npz")]) == 2
     assert "junk.npz" in capsys.readouterr().err

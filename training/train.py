@@ -583,7 +583,7 @@ def run(
 
         try:
             trim, _ = measure_trim(policy, cfg.run.trim_episodes)
-        except ValueError as exc:  # a policy that never touches down has no offset to trim
+        except ValueError as exc:  # no touchdown to measure on, or a pd-v1 horizontal: nothing to trim
             print(f"not trimmed: {exc}")
         else:
             save_policy(out / "policy.npz", replace(policy, trim_rel_pos_m=trim))

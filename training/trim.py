@@ -85,7 +85,10 @@ def measure_trim(
     policy: Policy, episodes: int = 200, seed: int = TRIM_SEED, ships: Sequence[str] | None = None
 ) -> tuple[tuple[float, float], list[ShipOffsets]]:
     """The trim for ``policy`` (its own trim ignored) and the per-ship rows it came from.
-    A ValueError where no episode touched down."""
+    A ValueError where no episode touched down, or where the network does not fly N and E
+    (a ``pd-v1`` file)."""
+    if policy.horizontal != "policy":
+        raise ValueError(f"{policy.path}: its N and E are flown by {policy.horizontal}: nothing to trim")
     untrimmed = replace(policy, trim_rel_pos_m=NO_TRIM)
     rows, pooled = ship_rows(untrimmed, ships or training_ships(policy), episodes, seed)
     if not len(pooled):
