@@ -33,6 +33,11 @@ learns alone for ``run.critic_warmup_steps`` (the actor frozen) before both trai
 guidance law (behaviour cloning on ``run.warm_start_steps`` steps of the law flying the
 training env), then lets the critic learn alone as for a policy file, then PPO
 (:func:`warm_start`): a way round the hover trap that a random actor falls into.
+
+``run.trim_episodes`` above zero trims the export (:mod:`training.trim`): the offset from
+the pad centre its network settles at, measured on that many episodes of each training
+ship, is written into the file, so the network settles on the centre. A policy file's
+trim is folded into the observation normalisation when ``--resume`` starts from it.
 """
 
 from __future__ import annotations
