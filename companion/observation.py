@@ -95,6 +95,13 @@ reads the deck as less regular for its 20 s memory.
 from a longer memory sooner: the crest-hover teacher lands the paper case 89.0 % on
 ``v1``'s schedule, 93.0 % on this one (docs/training_log.md).
 
+``deckcrestt29-v3``, 29 values: ``deckcrestt29-v2`` with the crest kept within what the
+fit's memory has seen (from its lowest position to its highest plus its range). On ``v1``
+and ``v2`` 1 % of the crests on the training ships read 9-100 m and more, from fits whose
+slowest frequencies are a trend over the window: the shipped file's normalisation of
+the crest has a mean of 16 m and a standard deviation of 224 m, and its actions do not
+move with the crest (docs/training_log.md).
+
 Action (paper Eq. 12)
 ---------------------
 Three values in [-1, 1]: desired acceleration N, E, D, scaled by :func:`action_to_accel`
@@ -199,6 +206,7 @@ LAYOUTS: dict[str, Layout] = {
     "deckhistcmdt27-v1": Layout("deckhistcmdt27-v1", _PAPER + _DECK + _HIST + _CMD + _TIME),
     "deckcrestt29-v1": Layout("deckcrestt29-v1", _PAPER + _DECK + _HIST + _CMD + _TIME + _CREST),
     "deckcrestt29-v2": Layout("deckcrestt29-v2", _PAPER + _DECK + _HIST + _CMD + _TIME + _CREST, crest_fit="v2"),
+    "deckcrestt29-v3": Layout("deckcrestt29-v3", _PAPER + _DECK + _HIST + _CMD + _TIME + _CREST, crest_fit="v3"),
 }
 DEFAULT_LAYOUT = "paper9-v1"
 

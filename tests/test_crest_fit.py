@@ -47,7 +47,7 @@ def test_the_tracker_says_nothing_fitted_until_it_has_seen_enough(schedule):
     assert tr.features()[0, 1] == NOT_FITTED_RMS_M and tr.buf[-1, 0] == 5.0
 
 
-@pytest.mark.parametrize("name", ["deckcrestt29-v1", "deckcrestt29-v2"])
+@pytest.mark.parametrize("name", ["deckcrestt29-v1", "deckcrestt29-v2", "deckcrestt29-v3"])
 def test_the_env_and_the_policy_law_see_the_same_fitted_crest(name):
     layout = get_layout(name)
     n = 4
@@ -83,3 +83,28 @@ def test_a_finer_schedule_refits_sooner_and_on_more_of_the_deck():
         seen[name] = np.array(crests)
     changes = {name: np.count_nonzero(np.diff(c[-20:])) for name, c in seen.items()}
     assert 3 <= changes["v1"] <= 4 and 9 <= changes["v2"] <= 10
+
+
+def test_the_bounded_fit_keeps_the_crest_within_what_the_deck_has_shown():
+    """On v2 a slow grid frequency fitted on a short window reads as a trend and puts the
+    crest far up (1 % of the training ships' crests over 9-100 m); v3 keeps it between the
+    memory's lowest position and its highest plus its range, and is v2 where v2 is there."""
+    n, crest = 64, get_layout("deckcrestt29-v3").slice("deck_crest").start
+    seen = {}
+    for name in ("deckcrestt29-v2", "deckcrestt29-v3"):
+        cfg = replace(scenario_config("seastate:3", judge="step-end"), observation=name)
+        core = LandingCore(n, cfg, seeds=list(range(n)))
+        core.reset_envs(np.arange(n))
+        rows = []
+        for _ in range(250):
+            core.step(np.zeros((n, 3)))
+            up = -core.seen().pad_pos_ned_m[:, 2]
+            rows.append((core.obs[:, crest].copy(), core.crest.buf.min(axis=0) - up, core.crest.buf.max(axis=0) - up))
+        seen[name] = np.array(rows)  # (steps, 3, n): the crest over the deck now, the memory's lowest and highest
+    v2, v3 = seen["deckcrestt29-v2"], seen["deckcrestt29-v3"]
+    assert v2[:, 0].max() > 10.0  # the unbounded fit's outliers
+    low, high = v3[:, 1], v3[:, 2]
+    margin = 0.05  # the bound is the memory's at the fit, up to a step before these
+    assert np.all(v3[:, 0] <= 2 * high - low + margin) and v3[:, 0].max() < 5.0
+    inside = (v2[:, 0] >= v2[:, 1] + margin) & (v2[:, 0] <= 2 * v2[:, 2] - v2[:, 1] - margin)
+    np.testing.assert_allclose(v3[:, 0][inside], v2[:, 0][inside], atol=1e-5)

@@ -89,9 +89,10 @@ def test_layout_sizes_and_unknown_layout():
         "deckhistcmdt27-v1": 27,
         "deckcrestt29-v1": 29,
         "deckcrestt29-v2": 29,
+        "deckcrestt29-v3": 29,
     }
     assert {lay.crest_fit for lay in LAYOUTS.values()} <= set(SCHEDULES)  # each names a known fit schedule
-    assert LAYOUTS["deckcrestt29-v2"].fields == LAYOUTS["deckcrestt29-v1"].fields
+    assert LAYOUTS["deckcrestt29-v2"].fields == LAYOUTS["deckcrestt29-v1"].fields == LAYOUTS["deckcrestt29-v3"].fields
     with pytest.raises(ValueError, match="unknown observation layout"):
         get_layout("paper10")
 

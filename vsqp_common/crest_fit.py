@@ -32,6 +32,11 @@ class FitSchedule:
 
     refit_every: int
     lengths_s: tuple[float, ...]
+    bounded: bool = False
+    """The crest kept within what the memory has seen: from its lowest position to its
+    highest plus its range. Unbounded, a fit whose lowest grid frequencies are nearly a
+    trend over the window (a period of 45 s fitted on 6-20 s) can put the crest kilometres
+    up: on the training ships 1 % of the v1 and v2 crests were over 9-100 m."""
 
 
 SCHEDULES = {
@@ -42,6 +47,8 @@ SCHEDULES = {
     # teacher lands the paper case 89.0 % on v1, 90.5 % on v1's refits with these
     # lengths, 93.0 % on these (docs/training_log.md).
     "v2": FitSchedule(2, tuple(float(s) for s in range(int(MIN_FIT_S), int(MEMORY_S) + 1, 2))),
+    # deckcrestt29-v3: v2 with the crest bounded by what the memory has seen.
+    "v3": FitSchedule(2, tuple(float(s) for s in range(int(MIN_FIT_S), int(MEMORY_S) + 1, 2)), bounded=True),
 }
 
 
@@ -142,7 +149,11 @@ class CrestTracker:
         self.fitted_at[due] = self.count[due]
         if due.size:
             fit = self._fit(due)
-            self.cached[due, 0] = fit[:, 0] + self.buf[0, due]  # the crest kept as a height
+            crest = fit[:, 0] + self.buf[0, due]  # the crest kept as a height
+            if self.schedule.bounded:
+                low, high = self.buf[:, due].min(axis=0), self.buf[:, due].max(axis=0)
+                crest = np.clip(crest, low, 2.0 * high - low)
+            self.cached[due, 0] = crest
             self.cached[due, 1] = fit[:, 1]
         out = self.cached[idx].copy()
         out[:, 0] -= self.buf[0, idx]  # over where the deck is now
