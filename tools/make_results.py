@@ -188,7 +188,8 @@ def main(argv: list[str] | None = None) -> int:
 
     fig_dir = args.out / "results"
     lines = ["# Results: the shipped policy against the paper's PID baselines", ""]
-    trim = load_policy(args.policy).trim_rel_pos_m
+    shipped = load_policy(args.policy)
+    trim = shipped.trim_rel_pos_m
     trimmed = f", horizontal trim N {trim[0]:+.4f} E {trim[1]:+.4f} m (`training/trim.py`)" if any(trim) else ""
     lines.append(
         f"Policy: `{args.policy}`{trimmed}. {args.episodes} episodes per scenario, seed {args.seed}; every "
@@ -282,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
             "| file | policy | speed-up | loop | success | mean v_rel_z | mean v_dz | mean ttc | gap in mean v_rel_z |",
             "|---|---|---:|---|---:|---:|---:|---:|---:|",
         ]
-        shipped_digest = load_policy(args.policy).identity
+        shipped_digest = shipped.identity
         for f, a in rows:
             for name, key in (("SITL + companion", "sitl"), ("vsqp-eval", "eval")):
                 x = a[key]

@@ -634,7 +634,7 @@ class LandingCore:
             "v_dz": np.abs(v_vel[:, D]),
             "v_rel_z": v_rel_z,
             "d_xy": d_xy,
-            "offset_ne_m": rel_pos[:, :D].copy(),
+            "offset_ne_m": rel_pos[:, :D],  # a view of this step's own array
         }
 
     def _reached_deck(self, rel_pos: np.ndarray) -> np.ndarray:

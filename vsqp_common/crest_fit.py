@@ -12,7 +12,7 @@ law's, fed the same positions) and gives both numbers as the ``deck_crest`` obse
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -47,9 +47,9 @@ SCHEDULES = {
     # teacher lands the paper case 89.0 % on v1, 90.5 % on v1's refits with these
     # lengths, 93.0 % on these (docs/training_log.md).
     "v2": FitSchedule(2, tuple(float(s) for s in range(int(MIN_FIT_S), int(MEMORY_S) + 1, 2))),
-    # deckcrestt29-v3: v2 with the crest bounded by what the memory has seen.
-    "v3": FitSchedule(2, tuple(float(s) for s in range(int(MIN_FIT_S), int(MEMORY_S) + 1, 2)), bounded=True),
 }
+# deckcrestt29-v3: v2 with the crest bounded by what the memory has seen.
+SCHEDULES["v3"] = replace(SCHEDULES["v2"], bounded=True)
 
 
 @lru_cache(maxsize=32)
