@@ -38,7 +38,9 @@ ppo         a trained policy file (``companion.policy``): builds the observation
             layout names, runs the numpy actor, scales the action; a file whose
             ``horizontal`` is ``pd-v1`` flies N and E with pid-rel's PD instead; for a
             ``deck_crest`` layout it keeps a :class:`~vsqp_common.crest_fit.CrestTracker`
-            fed the pad it is shown, a sample each step (``CREST_SAMPLE_S``).
+            fed the pad it is shown, a sample each step (``CREST_SAMPLE_S``); a file whose
+            ``base`` is ``crest-hold-v1`` adds its network's command to :class:`CrestHover`'s
+            on that tracker (:func:`make_base`, :func:`add_base`).
 ==========  =========================================================================
 """
 
@@ -205,20 +207,28 @@ class PpoGuidance:
         self._elapsed_s = np.zeros(n)
         layout = get_layout(policy.layout)
         self._crest = CrestTracker(n, CREST_SAMPLE_S, SCHEDULES[layout.crest_fit]) if layout.has("deck_crest") else None
+        self._crest_now = np.zeros((n, 2))  # the crest features of the last observation
+        self.base = make_base(policy.base, n, self._crest)
 
     def reset(self, index: np.ndarray | slice) -> None:
         self._sent[index] = 0.0
         self._elapsed_s[index] = 0.0
         if self._crest is not None:
             self._crest.reset(index)
+        if self.base is not None:
+            self.base.reset(index)
 
     def observe(self, k: Kinematics) -> np.ndarray:
-        crest = None if self._crest is None else self._crest.update(-k.pad_pos_ned_m[:, D])
+        crest = None
+        if self._crest is not None:
+            crest = self._crest_now = self._crest.update(-k.pad_pos_ned_m[:, D])
         return build_observation(self.policy.layout, *k, self._sent, self._elapsed_s, deck_crest=crest)
 
     def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
         obs = self.observe(k)
         accel = fly_horizontal(self.policy.horizontal, obs, action_to_accel(self.policy.act(obs)))
+        if self.base is not None:
+            accel = add_base(accel, self.base.accel_on(k, *self._crest_now.T, dt_s))
         self._sent[:, 1:] = self._sent[:, :-1]
         self._sent[:, 0] = accel
         self._elapsed_s += dt_s
@@ -248,20 +258,30 @@ class CrestHover:
     max_rate_m_s: float = 1.5
     standoff_m: float = 0.6  # over the highest position seen, until a fit exists
     fit: str = "v2"  # the crest tracker's schedule (vsqp_common.crest_fit.SCHEDULES)
+    tracker: CrestTracker | None = None
+    """A crest tracker its owner feeds and resets (a policy's, as a base law: see
+    :meth:`accel_on`); None: its own on ``fit``, fed by :meth:`accel`."""
     name: str = "crest-hover"
 
     def __post_init__(self) -> None:
-        self._crest = CrestTracker(self.n, CREST_SAMPLE_S, SCHEDULES[self.fit])
+        self._own = self.tracker is None
+        self._crest = CrestTracker(self.n, CREST_SAMPLE_S, SCHEDULES[self.fit]) if self._own else self.tracker
         self._pid = PidRel(self.n)
         self._held_s = np.zeros(self.n)
 
     def reset(self, index: np.ndarray | slice) -> None:
-        self._crest.reset(index)
+        if self._own:
+            self._crest.reset(index)
         self._pid.reset(index)
         self._held_s[index] = 0.0
 
     def accel(self, k: Kinematics, dt_s: float) -> np.ndarray:
         rise, rms = self.deck_crest(k)
+        return self.accel_on(k, rise, rms, dt_s)
+
+    def accel_on(self, k: Kinematics, rise: np.ndarray, rms: np.ndarray, dt_s: float) -> np.ndarray:
+        """The law's command on the crest ``rise`` (m over the pad) and fit ``rms`` its tracker
+        gave for this step (:meth:`deck_crest`, or the owner's tracker fed the same pad)."""
         out = self._pid.accel(k, dt_s)
         hover = self.hover_down_accel(k, rise, rms < NOT_FITTED_RMS_M, dt_s)
         out[:, D] = np.where(self.hovers(k, rms), hover, out[:, D])
@@ -310,6 +330,31 @@ class CrestHoverV1(CrestHover):
     rise_hold_m_s: float = np.inf
     fit: str = "v1"
     name: str = "crest-hover-v1"
+
+
+CREST_HOLD_V1 = {"kp_1_s": 0.4, "kd_1_s": 2.0}
+"""The base law ``crest-hold-v1``: CrestHover with a softer hold. Offline on 200 paper
+validation episodes, under a 50 ms link each way with 10 % of the commands lost, the
+teacher's gains (0.6, 3.0) land 36.5 %, these 90.0 % (88.0 and 90.0 % without faults)."""
+
+
+def make_base(name: str, n: int, tracker: CrestTracker | None) -> CrestHover | None:
+    """A policy's base law (``companion.observation.BASE_LAWS``) for ``n`` vehicles, on the
+    policy's own crest ``tracker``; None for ``none``."""
+    if name == "none":
+        return None
+    if name == "crest-hold-v1" and tracker is not None:
+        return CrestHover(n, tracker=tracker, name=name, **CREST_HOLD_V1)
+    raise ValueError(f"base law {name!r} needs a crest tracker (a deck_crest layout)")
+
+
+def add_base(action_accel: np.ndarray, base_accel: np.ndarray) -> np.ndarray:
+    """The command of a policy with a base law: the law's acceleration plus the action's,
+    clipped to the limits (NaN stays NaN for the supervisor to refuse)."""
+    accel = action_accel + base_accel
+    np.minimum(accel, ACCEL_LIMIT_NED_M_S2, out=accel)
+    np.maximum(accel, -ACCEL_LIMIT_NED_M_S2, out=accel)
+    return accel
 
 
 BASELINES = {"pid-rel": PidRel, "pid-abs": PidAbs, "crest-hover": CrestHover, "crest-hover-v1": CrestHoverV1}

@@ -121,6 +121,21 @@ Who flies north and east, named by the policy file (``horizontal``) and the env 
             and E outputs are ignored; it flies the vertical axis only.
 ==========  ===============================================================================
 
+Base law (``BASE_LAWS``)
+------------------------
+A policy file may name a guidance law the network's action is added to (``base``; the
+env config's ``base`` trains it so): the command is the law's acceleration plus the
+action's, clipped to the limits. The network then learns a residual on a law that already
+lands, and its exploration noise is corrected by the law's own loops.
+
+=================  ============================================================================
+``none``           the action alone (every file before 2026-12-18)
+``crest-hold-v1``  ``companion.guidance.CrestHover`` on the layout's own crest tracker (its
+                   ``crest_fit``) with a softer hold (``CREST_HOLD_V1``): a ``deck_crest``
+                   layout only. The teacher's stiffer hold loses half its landings to a
+                   50 ms link; this one few (docs/training_log.md)
+=================  ============================================================================
+
 Why ``pd-v1``: the policies trained on all three axes hold the vehicle 0.13-0.18 m off
 the pad centre at touchdown (mean ``d_xy``; ``pid-rel`` 0.0002), a bias that a 5x larger
 touchdown penalty on the offset did not move (docs/training_log.md): a 64x64 network
@@ -293,6 +308,19 @@ def horizontal_pd(obs: np.ndarray) -> np.ndarray:
     obs = np.atleast_2d(obs)
     accel = -HORIZONTAL_PD_KP_1_S2 * obs[:, REL_POS][:, :D] - HORIZONTAL_PD_KD_1_S * obs[:, REL_VEL][:, :D]
     return np.clip(accel, -ACCEL_LIMIT_NED_M_S2[:D], ACCEL_LIMIT_NED_M_S2[:D])
+
+
+BASE_LAWS = ("none", "crest-hold-v1")
+
+
+def check_base(base: str, layout: str) -> str:
+    """``base`` if it is one of ``BASE_LAWS`` and ``layout`` gives it what it needs, else a
+    ValueError naming it."""
+    if base not in BASE_LAWS:
+        raise ValueError(f"unknown base law {base!r}; known: {', '.join(BASE_LAWS)}")
+    if base == "crest-hold-v1" and not get_layout(layout).has("deck_crest"):
+        raise ValueError(f"base law crest-hold-v1 needs a deck_crest layout, not {layout}")
+    return base
 
 
 def check_horizontal(horizontal: str) -> str:

@@ -24,6 +24,10 @@ key                    content
                        The network is shown the relative position plus the trim, so
                        the offset from the pad centre that it settles at (measured by
                        ``python -m training.trim``) falls on the centre. Since 2026-12-17.
+``base``               optional: a guidance law the action is added to (the command is
+                       the law's acceleration plus the action's, clipped), ``none``
+                       (absent) or ``crest-hover`` (``companion.observation.BASE_LAWS``).
+                       Since 2026-12-18.
 =====================  ==============================================================
 
 The forward pass is SB3's deterministic ``predict``: normalise, MLP, action mean,
@@ -41,7 +45,14 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.observation import ACCEL_LIMIT_NED_M_S2, ACTION_DIM, REL_POS, check_horizontal, get_layout
+from companion.observation import (
+    ACCEL_LIMIT_NED_M_S2,
+    ACTION_DIM,
+    REL_POS,
+    check_base,
+    check_horizontal,
+    get_layout,
+)
 
 FORMAT = "vsqp-policy-v1"
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
@@ -75,10 +86,15 @@ class Policy:
     """Who flies north and east (``companion.observation.HORIZONTAL_LAWS``)."""
     trim_rel_pos_m: tuple[float, float] = NO_TRIM
     """Added to the relative position N and E the network is shown (the module's table)."""
+    base: str = "none"
+    """The guidance law the action is added to (``companion.observation.BASE_LAWS``)."""
 
     def __post_init__(self) -> None:
         try:
             check_horizontal(self.horizontal)
+            check_base(self.base, self.layout)
+            if self.base != "none" and self.horizontal != "policy":
+                raise ValueError(f"base {self.base} flies every axis, with horizontal policy, not {self.horizontal}")
         except ValueError as exc:
             raise PolicyFileError(f"{self.path}: {exc}") from None
         size = get_layout(self.layout).size
@@ -158,6 +174,8 @@ def save_policy(path: str | Path, policy: Policy) -> Path:
         "config_json": np.array(policy.config_json),
         "horizontal": np.array(policy.horizontal),
     }
+    if policy.base != "none":
+        arrays["base"] = np.array(policy.base)
     if policy.trim_rel_pos_m != NO_TRIM:
         arrays["trim_rel_pos_m"] = np.asarray(policy.trim_rel_pos_m, dtype=np.float64)
     if policy.log_std is not None:
@@ -218,6 +236,7 @@ def load_policy(path: str | Path = SHIPPED_POLICY) -> Policy:
             path=str(path),
             log_std=data["log_std"].astype(np.float64) if "log_std" in data else None,
             horizontal=str(data["horizontal"]) if "horizontal" in data else "policy",
+            base=str(data["base"]) if "base" in data else "none",
             trim_rel_pos_m=tuple(np.atleast_1d(data["trim_rel_pos_m"]).tolist())
             if "trim_rel_pos_m" in data
             else NO_TRIM,

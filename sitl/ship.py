@@ -63,6 +63,9 @@ class ShipBatch(Protocol):
 
     n: int
     t_s: np.ndarray
+    component: np.ndarray
+    """Per episode, which of the scenario's models its motion was drawn from (the index in
+    the list given to :func:`make_ship`; 0 for a single model or a record), ``(N,)``."""
 
     def advance(self, dt_s: float) -> PadState:
         """Move every episode's clock by ``dt_s``; the pad state at the new times."""
@@ -357,6 +360,7 @@ class HarmonicShip:
         self._walk_advance = np.zeros((self.n, 1), dtype=np.int64)
         self._has_walk = any(isinstance(m, PaperShipConfig) and m.rw_step_m > 0 for m in self.models)
         self.t_s = np.zeros(self.n)
+        self.component = np.zeros(self.n, dtype=np.intp)
         mixed = len(self.models) > 1
         self.n_uniforms = int(mixed) + max(n_uniforms(m) for m in self.models)
 
@@ -380,6 +384,7 @@ class HarmonicShip:
             groups = [(self.models[0], index, uniforms, slice(None))]
         else:
             choice = np.minimum((uniforms[:, 0] * len(self.models)).astype(np.intp), len(self.models) - 1)
+            self.component[index] = choice
             groups = []
             for c in np.unique(choice):
                 pick = np.flatnonzero(choice == c)
@@ -743,6 +748,7 @@ class RecordedShip:
         self._ddpp = self._pp.derivative(2)
         self.t0_s = np.full(self.n, self._seg_start_s[0])
         self.t_s = np.zeros(self.n)
+        self.component = np.zeros(self.n, dtype=np.intp)
         self.n_uniforms = 1
 
     @property

@@ -131,3 +131,46 @@ def test_batched_reward_applies_collision_only_where_touched():
 def test_bad_reward_config():
     with pytest.raises(ValueError, match="unknown reward combination"):
         RewardConfig(combination="R6")
+
+
+def test_per_ship_vdz_penalty_charges_each_episode_its_own_ships_weight():
+    """``k_vdz_ship`` over a mixed ship list: the same episodes flown with and without it
+    differ, at touchdown, by the weight of the ship each was drawn from times its |v_dz|."""
+    from companion.guidance import PidRel
+    from companion.observation import accel_to_action
+    from training.env import LandingCore, env_config
+
+    ships = ["paper-train", "seastate:3"]
+    n = 24
+    returns, infos = [], []
+    for weights in ((), (50.0, 0.0)):
+        cfg = env_config({"ship": ships, "reward": {"combination": "R4", "k_vdz_ship": list(weights)}})
+        core = LandingCore(n, cfg, seeds=list(range(n)))
+        core.reset_envs(np.arange(n))
+        law, done, ended = PidRel(n), np.zeros(n, bool), [None] * n
+        for _ in range(cfg.max_steps):
+            result = core.step(accel_to_action(law.accel(core.seen(), cfg.dt_s)))
+            new = np.flatnonzero(~done & (result["terminated"] | result["truncated"]))
+            for i, info in zip(new.tolist(), core.episode_infos(new, result), strict=True):
+                ended[i] = info
+            done[new] = True
+            if done.all():
+                break
+        component = core.ship.component.copy()
+        returns.append(np.array([e["episode"]["r"] for e in ended]))
+        infos.append(ended)
+    assert set(component.tolist()) == {0, 1}  # both ships drawn
+    v_dz = np.nan_to_num(np.abs([e["v_dz"] for e in infos[0]]))
+    assert (v_dz[component == 0] > 0).any()
+    np.testing.assert_allclose(
+        returns[0] - returns[1], np.where(component == 0, 50.0 * v_dz, 0.0), rtol=1e-5, atol=1e-4
+    )
+
+
+def test_per_ship_vdz_penalty_refuses_a_bad_list():
+    from training.env import env_config
+
+    with pytest.raises(ValueError, match="one value per ship"):
+        env_config({"ship": ["paper-train", "seastate:3"], "reward": {"k_vdz_ship": [1.0]}})
+    with pytest.raises(ValueError, match="non-negative"):
+        RewardConfig(k_vdz_ship=(1.0, -2.0))

@@ -107,13 +107,14 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from companion.estimator import PadAccelFilter, ShipEstimator
-from companion.guidance import Kinematics
+from companion.guidance import Kinematics, add_base, make_base
 from companion.observation import (
     ACTION_DIM,
     CMD_HISTORY,
     HEAVE_LAGS_S,
     action_to_accel,
     build_observation,
+    check_base,
     check_horizontal,
     fly_horizontal,
     get_layout,
@@ -149,6 +150,10 @@ class EnvConfig:
     """Ship scenario (see :func:`make_ship`), or several to draw from per episode."""
     observation: str = "paper9-v1"
     horizontal: str = "policy"
+    base: str = "none"
+    """A guidance law the action is added to (``companion.observation.BASE_LAWS``): the
+    policy learns a residual on it, and its exported file names it so the companion flies
+    the same sum."""
     """Who flies N and E (``companion.observation.HORIZONTAL_LAWS``): ``policy``, the
     action's N and E; ``pd-v1``, the PD on what the policy observed, its N and E ignored
     (the policy file it exports says so, and the companion flies it the same way)."""
@@ -217,6 +222,9 @@ class EnvConfig:
     def __post_init__(self) -> None:
         get_layout(self.observation)
         check_horizontal(self.horizontal)
+        check_base(self.base, self.observation)
+        if self.base != "none" and self.horizontal != "policy":
+            raise ValueError(f"base {self.base} flies every axis; horizontal must be policy, not {self.horizontal}")
         if self.pad_observation not in ("beacon", "exact"):
             raise ValueError(f"pad_observation must be 'beacon' or 'exact', got {self.pad_observation!r}")
         if not (self.dt_s > 0 and self.max_episode_s >= self.dt_s):
@@ -238,6 +246,11 @@ class EnvConfig:
                 raise ValueError(f"{name} must be a range 0 <= lo <= hi <= {top_value:g}, got {(lo, hi)}")
         if self.beacon_loss[1] > 0 and self.pad_observation != "beacon":
             raise ValueError("beacon_loss needs pad_observation 'beacon' (the exact pad has no fixes to lose)")
+        n_ships = 1 if isinstance(self.ship, str) else len(self.ship)
+        if self.reward.k_vdz_ship and len(self.reward.k_vdz_ship) != n_ships:
+            raise ValueError(
+                f"reward.k_vdz_ship needs one value per ship ({n_ships}), got {len(self.reward.k_vdz_ship)}"
+            )
 
     @property
     def link_randomised(self) -> bool:
@@ -289,6 +302,7 @@ class LandingCore:
         self.layout = get_layout(cfg.observation)
         self.vehicle = VehicleBatch(self.n, cfg.model_order, cfg.dt_s / cfg.physics_substeps)
         self.ship = make_ship(cfg.ship, self.n, cfg.max_episode_s + 2 * cfg.dt_s, cfg.paper_ship)
+        self.k_vdz_ship = np.array(cfg.reward.k_vdz_ship) if cfg.reward.k_vdz_ship else None
         self.t_s = np.zeros(self.n)
         self.steps = np.zeros(self.n, dtype=np.int64)
         self.returns = np.zeros(self.n)
@@ -336,6 +350,8 @@ class LandingCore:
         # The deck's last 20 s, fitted for the next crest (the deckcrest layouts).
         has_crest = self.layout.has("deck_crest")
         self.crest = CrestTracker(self.n, cfg.dt_s, SCHEDULES[self.layout.crest_fit]) if has_crest else None
+        self.crest_now = np.zeros((self.n, 2))  # the crest features of the last observation
+        self.base = make_base(cfg.base, self.n, self.crest)  # the law the action is added to (None: none)
         self.rngs: list[np.random.Generator] = []
         self.seed(seeds)
 
@@ -414,7 +430,9 @@ class LandingCore:
         crest = None
         if self.crest is not None:
             self.crest.reset(index)
-            crest = self.crest.update(-k.pad_pos_ned_m[:, D], index)
+            crest = self.crest_now[index] = self.crest.update(-k.pad_pos_ned_m[:, D], index)
+        if self.base is not None:
+            self.base.reset(index)
         self.obs[index] = build_observation(self.layout, *k, sent, self.t_s[index], deck_crest=crest)
 
     def _draw_step_noise(self, index: np.ndarray) -> None:
@@ -535,6 +553,8 @@ class LandingCore:
         cfg = self.cfg
         accel_des = action_to_accel(np.reshape(action, (self.n, ACTION_DIM)))
         fly_horizontal(cfg.horizontal, self.obs, accel_des)  # on what the policy saw: the last observation
+        if self.base is not None:  # the law on what the policy saw, as the companion's PpoGuidance flies it
+            accel_des = add_base(accel_des, self.base.accel_on(self.seen(), *self.crest_now.T, cfg.dt_s))
         if self.sent is not None:
             self.sent[:, 1:] = self.sent[:, :-1]
             self.sent[:, 0] = accel_des
@@ -616,13 +636,16 @@ class LandingCore:
             crashed,
             out,
             timed_out,
+            None if self.k_vdz_ship is None else self.k_vdz_ship[self.ship.component],
         )
         self.returns += reward
         self.dist = dist
         if cfg.link_randomised:
             self._push_seen()
         k = self.seen()
-        crest = None if self.crest is None else self.crest.update(-k.pad_pos_ned_m[:, D])
+        crest = None
+        if self.crest is not None:
+            crest = self.crest_now = self.crest.update(-k.pad_pos_ned_m[:, D])
         build_observation(self.layout, *k, self.sent, self.t_s, out=self.obs, deck_crest=crest)
         return {
             "reward": reward,

@@ -41,6 +41,8 @@ def scenario_config(scenario: str, base: EnvConfig | None = None, judge: str = "
     end of the 0.1 s step, the figures before 2026-12-16)."""
     if judge not in JUDGES:
         raise ValueError(f"unknown judge {judge!r}: use one of {', '.join(JUDGES)}")
+    if base is not None and base.reward.k_vdz_ship:  # weights of the training ship list, not of this one
+        base = replace(base, reward=replace(base.reward, k_vdz_ship=()))
     cfg = env_config(base, ship=scenario)
     if judge == "contact" and cfg.physics_substeps < EVAL_PHYSICS_SUBSTEPS:
         cfg = replace(cfg, physics_substeps=EVAL_PHYSICS_SUBSTEPS)
@@ -64,7 +66,9 @@ def run_episodes(
     law = make_guidance(guidance, episodes) if isinstance(guidance, str) else guidance(episodes)
     if isinstance(law, PpoGuidance):  # the env keeps what the policy's layout needs (the deck's history)
         cfg = replace(cfg, observation=law.policy.layout)
-    cfg = replace(cfg, horizontal="policy")  # the law flies every axis (a pd-v1 file's law its PD)
+    cfg = replace(
+        cfg, horizontal="policy", base="none"
+    )  # the law flies every axis (a pd-v1 file's law its PD, a base law's file the sum)
     core = LandingCore(episodes, cfg, seeds=[seed + i for i in range(episodes)])
     index = np.arange(episodes)
     uniforms = None

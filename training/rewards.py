@@ -73,6 +73,10 @@ class RewardConfig:
     timeout_penalty: float = 0.0
     time_penalty: float = 0.0
     k_vdz_lin: float = 0.0  # touchdown: linear penalty on |v_dz| (vehicle vertical speed)
+    k_vdz_ship: tuple[float, ...] = ()
+    """Touchdown: a linear penalty on |v_dz| added to ``k_vdz_lin``, one per ship of the env's
+    ``ship`` list in its order (empty: none). Lets the v_dz cost differ by deck, e.g. high on
+    the regular paper decks, where a hover under the crest can be soft, and low on seas."""
     k_vrel_lin: float = 0.0  # touchdown: linear penalty on |v_rel_z| (impact speed)
     k_dxy_lin: float = 0.0  # touchdown: linear penalty on the offset from the pad centre
     soft_bonus: float = 0.0  # touchdown: extra bonus soft_bonus * exp(-(v_dz / soft_scale)^2) if landed
@@ -88,6 +92,8 @@ class RewardConfig:
             raise ValueError(f"unknown reward combination {self.combination!r}; known: {', '.join(COMBINATIONS)}")
         if not self.h_t_m > 0:
             raise ValueError(f"h_t_m must be positive, got {self.h_t_m}")
+        if not all(np.isfinite(k) and k >= 0 for k in self.k_vdz_ship):
+            raise ValueError(f"k_vdz_ship must be finite and non-negative, got {list(self.k_vdz_ship)}")
 
     @property
     def terms(self) -> tuple[str, ...]:
@@ -152,6 +158,7 @@ def step_reward(
     crashed: np.ndarray,
     out_of_bounds: np.ndarray,
     timed_out: np.ndarray | None = None,
+    k_vdz_slot: np.ndarray | None = None,
 ) -> np.ndarray:
     """The reward of one step for every episode, ``(N,)``.
 
@@ -159,7 +166,7 @@ def step_reward(
     ``rel_vel`` the relative velocity after it. ``touchdown`` marks episodes that
     reached the deck (or water) this step; ``landed`` and ``crashed`` split them by the
     damage limits; ``out_of_bounds`` those that left the area; ``timed_out`` those
-    whose step limit ran out.
+    whose step limit ran out; ``k_vdz_slot`` each episode's ``k_vdz_ship`` entry (its ship's).
     """
     terms = cfg.terms
     reward = r_p(cfg, old_dist, new_dist)
@@ -176,6 +183,8 @@ def step_reward(
             reward[hit] -= r_c2(cfg, vehicle_vel_d[hit], pad_vel_d[hit])
         if cfg.k_vdz_lin:
             reward[hit] -= cfg.k_vdz_lin * np.abs(vehicle_vel_d[hit])
+        if k_vdz_slot is not None:
+            reward[hit] -= k_vdz_slot[hit] * np.abs(vehicle_vel_d[hit])
         if cfg.k_vrel_lin:
             reward[hit] -= cfg.k_vrel_lin * np.abs(rel_vel[hit, D])
         if cfg.k_dxy_lin:

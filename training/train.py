@@ -257,6 +257,7 @@ def export_policy(model, vecnorm, cfg: TrainConfig, path: Path):
         config_json=json.dumps(cfg.to_dict(), sort_keys=True),
         log_std=model.policy.log_std.detach().cpu().numpy().astype(np.float64),
         horizontal=cfg.env.horizontal,
+        base=cfg.env.base,
     )
     save_policy(path, policy)
     return policy
@@ -349,6 +350,10 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
             f"{path}: a {policy.activation} network {list(hidden)}, the config's ppo is "
             f"{cfg.ppo.activation} {list(arch)} (as many layers, none narrower)"
         )
+    if policy.base != cfg.env.base:
+        raise ConfigError(
+            f"{path}: its actions are added to the base law {policy.base}, the config's env.base is {cfg.env.base}"
+        )
     if policy.horizontal != "policy" and cfg.env.horizontal == "policy":
         raise ConfigError(
             f"{path}: its N and E are flown by {policy.horizontal}, untrained in the network; "
@@ -390,6 +395,21 @@ def _critic_warmup(model, cfg: TrainConfig) -> None:
         model.learn(total_timesteps=cfg.run.critic_warmup_steps, tb_log_name="critic_warmup")
         for param in frozen:
             param.requires_grad_(True)
+
+
+def start_on_base(model, cfg: TrainConfig) -> None:
+    """A fresh actor on a base law (``env.base``) starts as the law alone: its action mean's
+    last layer is zeroed, so every residual is nil, and the critic learns the law's values
+    alone first (``_critic_warmup``)."""
+    import torch
+
+    with torch.no_grad():
+        model.policy.action_net.weight.zero_()
+        model.policy.action_net.bias.zero_()
+    print(
+        f"on the base law {cfg.env.base}: a nil residual; the critic learns {cfg.run.critic_warmup_steps:,} steps alone"
+    )
+    _critic_warmup(model, cfg)
 
 
 WARM_START_BATCH = 4096
@@ -529,6 +549,7 @@ def run(
     venv.seed(cfg.run.seed)
     t0 = time.perf_counter()
     start_steps = 0  # a policy file's critic warm-up is part of this run's cost
+    on_base = False  # a fresh actor on a base law: its critic warm-up counts too
     if resume is not None and resume.suffix == ".npz":
         print(f"from the policy file {resume}: a new critic learns {cfg.run.critic_warmup_steps:,} steps alone")
         model, vec = from_policy_file(resume, venv, cfg, out)
@@ -548,6 +569,8 @@ def run(
     else:
         vec = _new_normalisation(venv, ppo)
         model = _new_model(vec, cfg, out)
+        if on_base := cfg.env.base != "none" and cfg.run.warm_start is None:
+            start_on_base(model, cfg)
     warm = warm_start(model, vec, cfg) if cfg.run.warm_start is not None else None
     callbacks = []
     if cfg.run.checkpoint_every:
@@ -563,7 +586,7 @@ def run(
         total_timesteps=cfg.run.total_timesteps,
         callback=callbacks,
         progress_bar=progress_bar,
-        reset_num_timesteps=resume is None and warm is None,  # a warm start's critic steps count
+        reset_num_timesteps=resume is None and warm is None and not on_base,  # a warm start's critic steps count
         tb_log_name="ppo",
     )
     for i, stage in enumerate(cfg.run.stages):
