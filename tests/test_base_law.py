@@ -46,7 +46,11 @@ def test_the_env_adds_the_base_law_as_the_companion_does(delay):
     through the crest fit's start, on a delayed link too."""
     policy = _policy(0.3)
     cfg = EnvConfig(
-        ship="paper", observation=LAYOUT, base="crest-hold-v1", obs_delay_s=(delay, delay), action_delay_s=(delay, delay)
+        ship="paper",
+        observation=LAYOUT,
+        base="crest-hold-v1",
+        obs_delay_s=(delay, delay),
+        action_delay_s=(delay, delay),
     )
     core = LandingCore(3, cfg, seeds=[1, 2, 3])
     core.reset_envs(np.arange(3))
