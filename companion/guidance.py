@@ -343,9 +343,11 @@ def make_base(name: str, n: int, tracker: CrestTracker | None) -> CrestHover | N
     policy's own crest ``tracker``; None for ``none``."""
     if name == "none":
         return None
-    if name == "crest-hold-v1" and tracker is not None:
-        return CrestHover(n, tracker=tracker, name=name, **CREST_HOLD_V1)
-    raise ValueError(f"base law {name!r} needs a crest tracker (a deck_crest layout)")
+    if name != "crest-hold-v1":
+        raise ValueError(f"unknown base law {name!r}")
+    if tracker is None:
+        raise ValueError(f"base law {name} needs a crest tracker (a deck_crest layout)")
+    return CrestHover(n, tracker=tracker, name=name, **CREST_HOLD_V1)
 
 
 def add_base(action_accel: np.ndarray, base_accel: np.ndarray) -> np.ndarray:

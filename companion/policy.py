@@ -26,7 +26,7 @@ key                    content
                        ``python -m training.trim``) falls on the centre. Since 2026-12-17.
 ``base``               optional: a guidance law the action is added to (the command is
                        the law's acceleration plus the action's, clipped), ``none``
-                       (absent) or ``crest-hover`` (``companion.observation.BASE_LAWS``).
+                       (absent) or ``crest-hold-v1`` (``companion.observation.BASE_LAWS``).
                        Since 2026-12-18.
 =====================  ==============================================================
 

@@ -520,6 +520,7 @@ class TabulatedShip:
             raise ValueError("TabulatedShip serves a single episode")
         self.ship = ship
         self.n = 1
+        self.component = ship.component
         self.dt_s = float(dt_s)
         self.block = int(block)
         self.k = 0  # ticks served

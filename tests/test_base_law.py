@@ -1,4 +1,4 @@
-"""A policy on a base law (``base: crest-hover``): the command is the law's plus the
+"""A policy on a base law (``base: crest-hold-v1``): the command is the law's plus the
 network's, alike in the env that trains it, in the companion's law, and in the file."""
 
 import json
@@ -43,11 +43,12 @@ def test_a_nil_residual_flies_exactly_as_the_base_law():
 def test_the_env_adds_the_base_law_as_the_companion_does(delay):
     """The env (training) adds the law to the action on what the policy saw; the
     companion's law adds it to the network's command: step by step the same commands,
-    through the crest fit's start, on a delayed link too."""
+    through the crest fit's start and a slot reset mid-run, with lost commands and a delayed link."""
     policy = _policy(0.3)
     cfg = EnvConfig(
         ship="paper",
         observation=LAYOUT,
+        action_loss=(0.2, 0.2),
         base="crest-hold-v1",
         obs_delay_s=(delay, delay),
         action_delay_s=(delay, delay),
@@ -57,7 +58,10 @@ def test_the_env_adds_the_base_law_as_the_companion_does(delay):
     law = PpoGuidance(policy, 3)
     law.reset(np.arange(3))
     differ = 0.0
-    for _ in range(90):  # 9 s: the fit starts at 6 s
+    for step in range(120):  # 12 s: the fit starts at 6 s
+        if step in (40, 95):  # one slot starts again mid-run, as the VecEnv resets a finished episode
+            core.reset_envs(np.array([1]))
+            law.reset(np.array([1]))
         accel = law.accel(core.seen(), cfg.dt_s)
         action = policy.act(core.obs)
         core.step(action)
@@ -95,6 +99,27 @@ def test_the_base_key_round_trips_and_bad_ones_are_refused(tmp_path):
         env_config({"observation": "deck12-v1", "base": "crest-hold-v1"})
     with pytest.raises(ValueError, match="horizontal must be policy"):
         env_config({"observation": LAYOUT, "base": "crest-hold-v1", "horizontal": "pd-v1"})
+    with pytest.raises(ValueError, match="samples the deck every 0.1 s"):
+        env_config({"observation": LAYOUT, "base": "crest-hold-v1", "dt_s": 0.05})
+    with pytest.raises(train.ConfigError, match="warm_start .* a residual"):
+        train.train_config(
+            {"env": {"observation": LAYOUT, "base": "crest-hold-v1"}, "run": {"warm_start": "crest-hover"}}
+        )
+
+
+def test_tools_that_fly_the_network_alone_refuse_a_base_file(tmp_path):
+    """The trim and the observation replay model the network's command alone: a file on a
+    base law is refused with its name, not measured wrongly."""
+    from tools.loop_check import LoopCheckError
+    from tools.obs_replay import replay
+    from training.trim import measure_trim
+
+    policy = replace(_policy(0.3), path="base.npz")
+    with pytest.raises(ValueError, match="base.npz: its base law crest-hold-v1"):
+        measure_trim(policy, 4)
+    (tmp_path / "summary.json").write_text(json.dumps({"guidance": "ppo"}))
+    with pytest.raises(LoopCheckError, match="base.npz: a policy on the base law"):
+        replay(tmp_path, tmp_path / "truth.csv", policy)
 
 
 def test_a_fresh_run_on_a_base_law_starts_as_the_law_and_exports_the_sum(tmp_path):
@@ -134,6 +159,10 @@ def test_a_fresh_run_on_a_base_law_starts_as_the_law_and_exports_the_sum(tmp_pat
     assert exported.base == "crest-hold-v1" and exported.layout == LAYOUT
     summary = json.loads((out / "eval.json").read_text())
     assert summary["steps"] >= 512 + 512  # the critic's steps and PPO's
+    plain_path = tmp_path / "plain.yaml"
+    plain_path.write_text(yaml.safe_dump({**cfg, "env": {**cfg["env"], "base": "none"}}))
+    with pytest.raises(train.ConfigError, match="model.zip: trained on the base law crest-hold-v1"):
+        train.run(train.load_train_config(plain_path), tmp_path / "r2", resume=out / "model.zip", progress_bar=False)
     with pytest.raises(train.ConfigError, match="base law crest-hold-v1, the config's env.base is none"):
         plain = replace(config, env=replace(config.env, base="none"))
         train.from_policy_file(out / "policy.npz", make_vec_env(16, **plain.env.__dict__), plain, tmp_path / "m2")

@@ -144,9 +144,11 @@ def test_per_ship_vdz_penalty_charges_each_episode_its_own_ships_weight():
     n = 24
     returns, infos = [], []
     for weights in ((), (50.0, 0.0)):
-        cfg = env_config({"ship": ships, "reward": {"combination": "R4", "k_vdz_ship": list(weights)}})
+        cfg = env_config({"ship": ships, "reward": {"combination": "R4"}})
         core = LandingCore(n, cfg, seeds=list(range(n)))
         core.reset_envs(np.arange(n))
+        # set after the env is built, as vsqp-train's curriculum stages change its config
+        core.cfg = cfg = env_config(cfg, reward={"combination": "R4", "k_vdz_ship": list(weights)})
         law, done, ended = PidRel(n), np.zeros(n, bool), [None] * n
         for _ in range(cfg.max_steps):
             result = core.step(accel_to_action(law.accel(core.seen(), cfg.dt_s)))

@@ -132,6 +132,10 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
         raise LoopCheckError(f"{log_dir}: guidance {summary.get('guidance')!r}; only a ppo landing can be replayed")
     if policy is None:
         policy = load_policy(summary["policy"]) if summary.get("policy") else load_policy()
+    if policy.base != "none":
+        raise LoopCheckError(
+            f"{policy.path}: a policy on the base law {policy.base}; the replay flies the network alone"
+        )
     tr = read_rows(truth_csv, ("t_s", *(f"{q}_{a}" for q in ("pos", "vel", "acc", "pad_pos", "pad_vel") for a in AXES)))
     trace = log_dir / "guidance.csv"
     if not trace.exists() and (log_dir.parent / "guidance.csv").exists():

@@ -107,7 +107,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from companion.estimator import PadAccelFilter, ShipEstimator
-from companion.guidance import Kinematics, add_base, make_base
+from companion.guidance import CREST_SAMPLE_S, Kinematics, add_base, make_base
 from companion.observation import (
     ACTION_DIM,
     CMD_HISTORY,
@@ -150,13 +150,13 @@ class EnvConfig:
     """Ship scenario (see :func:`make_ship`), or several to draw from per episode."""
     observation: str = "paper9-v1"
     horizontal: str = "policy"
+    """Who flies N and E (``companion.observation.HORIZONTAL_LAWS``): ``policy``, the
+    action's N and E; ``pd-v1``, the PD on what the policy observed, its N and E ignored
+    (the policy file it exports says so, and the companion flies it the same way)."""
     base: str = "none"
     """A guidance law the action is added to (``companion.observation.BASE_LAWS``): the
     policy learns a residual on it, and its exported file names it so the companion flies
     the same sum."""
-    """Who flies N and E (``companion.observation.HORIZONTAL_LAWS``): ``policy``, the
-    action's N and E; ``pd-v1``, the PD on what the policy observed, its N and E ignored
-    (the policy file it exports says so, and the companion flies it the same way)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     paper_ship: PaperShipConfig = field(default_factory=PaperShipConfig)
     model_order: int = 4
@@ -225,6 +225,10 @@ class EnvConfig:
         check_base(self.base, self.observation)
         if self.base != "none" and self.horizontal != "policy":
             raise ValueError(f"base {self.base} flies every axis; horizontal must be policy, not {self.horizontal}")
+        if self.base != "none" and abs(self.dt_s - CREST_SAMPLE_S) > 1e-12:
+            raise ValueError(
+                f"base {self.base} samples the deck every {CREST_SAMPLE_S} s, as the companion; dt_s is {self.dt_s}"
+            )
         if self.pad_observation not in ("beacon", "exact"):
             raise ValueError(f"pad_observation must be 'beacon' or 'exact', got {self.pad_observation!r}")
         if not (self.dt_s > 0 and self.max_episode_s >= self.dt_s):
@@ -302,7 +306,6 @@ class LandingCore:
         self.layout = get_layout(cfg.observation)
         self.vehicle = VehicleBatch(self.n, cfg.model_order, cfg.dt_s / cfg.physics_substeps)
         self.ship = make_ship(cfg.ship, self.n, cfg.max_episode_s + 2 * cfg.dt_s, cfg.paper_ship)
-        self.k_vdz_ship = np.array(cfg.reward.k_vdz_ship) if cfg.reward.k_vdz_ship else None
         self.t_s = np.zeros(self.n)
         self.steps = np.zeros(self.n, dtype=np.int64)
         self.returns = np.zeros(self.n)
@@ -636,7 +639,7 @@ class LandingCore:
             crashed,
             out,
             timed_out,
-            None if self.k_vdz_ship is None else self.k_vdz_ship[self.ship.component],
+            np.asarray(cfg.reward.k_vdz_ship)[self.ship.component] if cfg.reward.k_vdz_ship else None,
         )
         self.returns += reward
         self.dist = dist

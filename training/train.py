@@ -196,6 +196,11 @@ def train_config(data: dict[str, Any] | None, name: str = "<config>") -> TrainCo
                     stage_env(env, stage)
                 except (TypeError, ValueError, ConfigError) as exc:
                     raise ConfigError(f"{name}: run: stages: {exc}") from None
+    if env.base != "none" and blocks["run"].warm_start is not None:
+        raise ConfigError(
+            f"{name}: run: warm_start ({blocks['run'].warm_start}) imitates a whole law's command; "
+            f"with env.base {env.base} the network flies a residual on it"
+        )
     return TrainConfig(env=env, **blocks)
 
 
@@ -397,6 +402,21 @@ def _critic_warmup(model, cfg: TrainConfig) -> None:
             param.requires_grad_(True)
 
 
+def _check_resumed_base(resume: Path, cfg: TrainConfig) -> None:
+    """A model resumed from its run folder (``config.yaml`` beside it, or above its
+    ``checkpoints/``) must add its actions to the config's base law: its actions are a
+    residual on that law, or on none."""
+    for folder in (resume.parent, resume.parent.parent):
+        saved = folder / "config.yaml"
+        if saved.exists():
+            base = (yaml.safe_load(saved.read_text()) or {}).get("env", {}).get("base", "none")
+            if base != cfg.env.base:
+                raise ConfigError(
+                    f"{resume}: trained on the base law {base} ({saved}), the config's env.base is {cfg.env.base}"
+                )
+            return
+
+
 def start_on_base(model, cfg: TrainConfig) -> None:
     """A fresh actor on a base law (``env.base``) starts as the law alone: its action mean's
     last layer is zeroed, so every residual is nil, and the critic learns the law's values
@@ -554,6 +574,7 @@ def run(
         print(f"from the policy file {resume}: a new critic learns {cfg.run.critic_warmup_steps:,} steps alone")
         model, vec = from_policy_file(resume, venv, cfg, out)
     elif resume is not None:
+        _check_resumed_base(resume, cfg)
         with normalisation_stats(resume).open("rb") as f:
             old_vec = pickle.load(f)  # VecNormalize.load's first half; set_venv (which checks the shape) is its second
         old_size, new_size = old_vec.observation_space.shape[0], venv.observation_space.shape[0]

@@ -89,6 +89,8 @@ def measure_trim(
     (a ``pd-v1`` file)."""
     if policy.horizontal != "policy":
         raise ValueError(f"{policy.path}: its N and E are flown by {policy.horizontal}: nothing to trim")
+    if policy.base != "none":
+        raise ValueError(f"{policy.path}: its base law {policy.base} centres N and E on the pad itself: not trimmed")
     untrimmed = replace(policy, trim_rel_pos_m=NO_TRIM)
     rows, pooled = ship_rows(untrimmed, ships or training_ships(policy), episodes, seed)
     if not len(pooled):
