@@ -353,10 +353,7 @@ def make_base(name: str, n: int, tracker: CrestTracker | None) -> CrestHover | N
 def add_base(action_accel: np.ndarray, base_accel: np.ndarray) -> np.ndarray:
     """The command of a policy with a base law: the law's acceleration plus the action's,
     clipped to the limits (NaN stays NaN for the supervisor to refuse)."""
-    accel = action_accel + base_accel
-    np.minimum(accel, ACCEL_LIMIT_NED_M_S2, out=accel)
-    np.maximum(accel, -ACCEL_LIMIT_NED_M_S2, out=accel)
-    return accel
+    return np.clip(action_accel + base_accel, -ACCEL_LIMIT_NED_M_S2, ACCEL_LIMIT_NED_M_S2)
 
 
 BASELINES = {"pid-rel": PidRel, "pid-abs": PidAbs, "crest-hover": CrestHover, "crest-hover-v1": CrestHoverV1}

@@ -313,13 +313,15 @@ def horizontal_pd(obs: np.ndarray) -> np.ndarray:
 BASE_LAWS = ("none", "crest-hold-v1")
 
 
-def check_base(base: str, layout: str) -> str:
-    """``base`` if it is one of ``BASE_LAWS`` and ``layout`` gives it what it needs, else a
-    ValueError naming it."""
+def check_base(base: str, layout: str, horizontal: str) -> str:
+    """``base`` if it is one of ``BASE_LAWS`` and ``layout`` and ``horizontal`` suit it (a
+    base law flies every axis, so the network must too), else a ValueError naming it."""
     if base not in BASE_LAWS:
         raise ValueError(f"unknown base law {base!r}; known: {', '.join(BASE_LAWS)}")
     if base == "crest-hold-v1" and not get_layout(layout).has("deck_crest"):
         raise ValueError(f"base law crest-hold-v1 needs a deck_crest layout, not {layout}")
+    if base != "none" and horizontal != "policy":
+        raise ValueError(f"base {base} flies every axis; horizontal must be policy, not {horizontal}")
     return base
 
 

@@ -92,9 +92,7 @@ class Policy:
     def __post_init__(self) -> None:
         try:
             check_horizontal(self.horizontal)
-            check_base(self.base, self.layout)
-            if self.base != "none" and self.horizontal != "policy":
-                raise ValueError(f"base {self.base} flies every axis, with horizontal policy, not {self.horizontal}")
+            check_base(self.base, self.layout, self.horizontal)
         except ValueError as exc:
             raise PolicyFileError(f"{self.path}: {exc}") from None
         size = get_layout(self.layout).size

@@ -80,7 +80,7 @@ def test_the_base_key_round_trips_and_bad_ones_are_refused(tmp_path):
     assert load_policy(save_policy(tmp_path / "none.npz", replace(policy, base="none"))).base == "none"
     with pytest.raises(PolicyFileError, match="unknown base law 'pid-rel'"):
         replace(policy, base="pid-rel", path="x.npz")
-    with pytest.raises(PolicyFileError, match="with horizontal policy, not pd-v1"):
+    with pytest.raises(PolicyFileError, match="horizontal must be policy, not pd-v1"):
         replace(policy, horizontal="pd-v1")
     size = get_layout("deck12-v1").size
     with pytest.raises(PolicyFileError, match="needs a deck_crest layout"):

@@ -222,9 +222,7 @@ class EnvConfig:
     def __post_init__(self) -> None:
         get_layout(self.observation)
         check_horizontal(self.horizontal)
-        check_base(self.base, self.observation)
-        if self.base != "none" and self.horizontal != "policy":
-            raise ValueError(f"base {self.base} flies every axis; horizontal must be policy, not {self.horizontal}")
+        check_base(self.base, self.observation, self.horizontal)
         if self.base != "none" and abs(self.dt_s - CREST_SAMPLE_S) > 1e-12:
             raise ValueError(
                 f"base {self.base} samples the deck every {CREST_SAMPLE_S} s, as the companion; dt_s is {self.dt_s}"

@@ -66,9 +66,8 @@ def run_episodes(
     law = make_guidance(guidance, episodes) if isinstance(guidance, str) else guidance(episodes)
     if isinstance(law, PpoGuidance):  # the env keeps what the policy's layout needs (the deck's history)
         cfg = replace(cfg, observation=law.policy.layout)
-    cfg = replace(
-        cfg, horizontal="policy", base="none"
-    )  # the law flies every axis (a pd-v1 file's law its PD, a base law's file the sum)
+    # the law flies every axis (a pd-v1 file's law its PD, a base law's file the sum)
+    cfg = replace(cfg, horizontal="policy", base="none")
     core = LandingCore(episodes, cfg, seeds=[seed + i for i in range(episodes)])
     index = np.arange(episodes)
     uniforms = None
