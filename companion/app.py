@@ -35,7 +35,7 @@ from companion.estimator import (
     VehicleClock,
     VehicleEstimator,
 )
-from companion.flavour import ARDUPILOT, COPTER_MODES, Flavour, flavour_of
+from companion.flavour import ARDUPILOT, COPTER_MODES, COPTER_TYPES, Flavour, flavour_of
 from companion.guidance import GuidanceLaw, HoverHold, Kinematics
 from companion.observation import ACCEL_LIMIT_NED_M_S2
 from companion.supervisor import Limits, Phase, Supervisor, Verdict
@@ -192,6 +192,9 @@ class Companion:
         self.disarm_accepted = False  # the autopilot accepted the disarm sent at a contact
         self.disarm = {"requests": 0, "refusals": 0}  # this contact's disarms sent, and refused
         self._disarm_sent_s = -math.inf
+        self._takeoff_engaged = False  # TAKEOFF: the vehicle has been ours and armed
+        self._takeoff_from_m = 0.0  # ... at this height over the pad
+        self._takeoff_asked_s = -math.inf  # the last request (mode and arm, then NAV_TAKEOFF)
         self.confirmed_by: str | None = None  # the autopilot's word on the touchdown (None: estimates only)
         self.contacts_not_held: list[dict[str, float]] = []  # contacts read, then flown clear of
         self.seen: dict[str, float] = {}  # message kind -> vehicle time last seen
@@ -240,18 +243,39 @@ class Companion:
                 self.log(f"ignored #{self.counts['foreign']} from foreign system {sysid} ({mtype})")
 
     def _on_vehicle(self, mtype: str, msg: Any, mono_s: float) -> None:
+        if msg.get_srcComponent() != mavlink.MAV_COMP_ID_AUTOPILOT1:
+            # a camera, a gimbal or another companion on the vehicle's system: its clock and
+            # its state are not the autopilot's (a boot clock of its own read as a reboot)
+            self.counts["foreign"] += 1
+            if self.counts["foreign"] <= 3 or self.counts["foreign"] % 100 == 0:
+                self.log(f"ignored #{self.counts['foreign']} from component {msg.get_srcComponent()} ({mtype})")
+            return
         tb = getattr(msg, "time_boot_ms", None)
         if tb is not None and not self.clock.sync(tb / 1000.0, mono_s):
             self.counts["rejected"] += 1  # a stamp that jumps away from the vehicle clock
             self._note_rejection(f"{mtype} stamped {tb / 1000.0:.1f} s, off the vehicle clock")
             return
         now = self.clock.now(mono_s)
-        if mtype in self.arrivals and math.isfinite(now) and (mtype != "HEARTBEAT" or msg.get_srcComponent() == 1):
+        if mtype in self.arrivals and math.isfinite(now):
             self.arrivals[mtype].append(now)
         if mtype == "HEARTBEAT":
-            if msg.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER or msg.get_srcComponent() != 1:
-                return  # another companion or a camera on the same system
+            if msg.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER:
+                return  # another companion speaking for the autopilot's component
             flavour = flavour_of(msg.autopilot)
+            if flavour == ARDUPILOT and msg.type not in COPTER_TYPES:
+                # Copter's mode numbers mean other modes on a Plane or a Rover (4 is ACRO on
+                # ArduPlane, HOLD on Rover): engaged, handed back or landed by them, such a
+                # vehicle would be sent to the wrong mode
+                if "heartbeat" in self.seen or self.outcome is not None:
+                    self.counts["rejected"] += 1
+                    self._note_rejection(f"HEARTBEAT of an ArduPilot vehicle of MAV_TYPE {msg.type}")
+                else:
+                    self._finish(
+                        "aborted",
+                        f"an ArduPilot vehicle of MAV_TYPE {msg.type}, not a multicopter: "
+                        "the companion flies ArduCopter's GUIDED or PX4's OFFBOARD",
+                    )
+                return
             if "heartbeat" in self.seen and flavour != self.flavour:
                 self.counts["rejected"] += 1  # an autopilot does not change its dialect: not this vehicle's
                 self._note_rejection(f"HEARTBEAT of a {flavour.name} autopilot from a {self.flavour.name} one")
@@ -287,11 +311,12 @@ class Companion:
         elif mtype == "EXTENDED_SYS_STATE":
             self.landed_state = msg.landed_state
             self.seen["EXTENDED_SYS_STATE"] = now
-        elif mtype in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
+        elif mtype == "GPS_GLOBAL_ORIGIN":
+            # the EKF origin LOCAL_POSITION_NED is relative to; never HOME_POSITION, which
+            # ArduPilot moves to wherever the vehicle arms (on a ship, far from the origin)
             lat, lon, alt = msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
-            if mtype == "GPS_GLOBAL_ORIGIN" or self.ship.origin is None:
-                if self.ship.set_origin(lat, lon, alt):
-                    self.seen["origin"] = now
+            if self.ship.set_origin(lat, lon, alt):
+                self.seen["origin"] = now
         elif mtype == "PARAM_VALUE" and msg.param_id == "SIM_SPEEDUP":
             if math.isfinite(msg.param_value) and 0.1 <= msg.param_value <= 1000:
                 self.clock.speedup = float(msg.param_value)
@@ -414,7 +439,10 @@ class Companion:
     # or answer is retried. On a 50 ms link the commands still in flight at the contact can
     # lift the vehicle off the deck again, and the detector starts over when it is pressed
     # back down (3 s left 2 of 20 landings of the fault matrix's 10 % + 50 ms cell unconfirmed).
-    CONFIRM_S = 5.0
+    # Lifted off so, at the SITL's 10x speed-up (a 5 ms stall is 50 ms of vehicle time), a
+    # vehicle pressed back at 0.3 m/s over a sinking deck was confirmed 4.5-4.9 s after the
+    # contact, and once in CI after more than 5 s (docs/reliability.md, "A lift-off at 10x").
+    CONFIRM_S = 8.0
     DISARM_RETRY_S = 0.5  # vehicle seconds between disarms while the autopilot refuses them
     PRESS_M_S = 0.3  # the descent relative to the deck flown after a contact until confirmed
 
@@ -616,6 +644,11 @@ class Companion:
                 # the deck and disarms when its own detector fires.
                 self.out.set_mode(*self.flavour.mode_command(self.flavour.local_name("LAND")))
             self.confirmed_by = self.confirmation()
+            if self.confirmed_by == "landed state" and self.armed:
+                # the disarms sent before were refused in flight; on the ground it is taken (a
+                # Copter left armed in GUIDED idles its motors on the deck, and its own
+                # auto-disarm waits for a throttle stick at zero)
+                self._request_disarm(now)
             self._judge_impact()
             td = self.touchdown
             self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: impact {td.v_rel_z:.2f} m/s ({td.impact_from})")
@@ -766,9 +799,10 @@ class Companion:
                 self._finish("aborted", f"--takeoff is Copter's GUIDED takeoff: on PX4 take off, then switch to {ours}")
                 return
             self.supervisor.enter(Phase.TAKEOFF, now)
+            self._takeoff_engaged, self._takeoff_from_m = False, 0.0
+            self._takeoff_asked_s = now
             self.out.set_mode(*self.flavour.mode_command(ours))
             self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-            self._takeoff_sent = False
         else:
             if not self.guided_armed():
                 if self.armed and (self.flavour.stream_before_ours or self.cfg.engage):
@@ -814,17 +848,49 @@ class Companion:
             self._engage_sent_s = now
             self.out.set_mode(*self.flavour.mode_command(ours))
 
+    TAKEOFF_RETRY_S = 1.0  # vehicle seconds between requests (mode and arm; then the takeoff)
+    TAKEOFF_CLIMB_M = 0.3  # the vehicle has left the deck: the takeoff was taken
+    TAKEOFF_MAX_S = 30.0  # vehicle seconds from the gates to the approach height, or abort
+
     def _takeoff_tick(self, now: float, k: Kinematics) -> None:
-        if not self.guided_armed():
-            self.out.set_mode(*self.flavour.mode_command(self.flavour.ours))
-            self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-            return
-        if not getattr(self, "_takeoff_sent", False):
-            self.out.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, self.cfg.approach_height_m)
-            self._takeoff_sent = True
-            self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: takeoff to {self.cfg.approach_height_m:.0f} m")
-            return
+        """GUIDED and armed asked for every TAKEOFF_RETRY_S until the vehicle is both; from
+        then on a vehicle that leaves either is the pilot's (stopped commanding, as in any
+        phase). NAV_TAKEOFF then asked for every TAKEOFF_RETRY_S until the vehicle climbs
+        TAKEOFF_CLIMB_M (a lost or refused one would leave it idling on the deck), and the
+        approach height within TAKEOFF_MAX_S, or abort."""
+        ours = self.flavour.ours
         height = float(k.pad_pos_ned_m[0, 2] - k.vehicle_pos_ned_m[0, 2])
+        if now - self.supervisor.phase_since_s > self.TAKEOFF_MAX_S:
+            if self._takeoff_engaged and height >= self._takeoff_from_m + self.TAKEOFF_CLIMB_M:
+                self._abort(
+                    now, f"takeoff: not at {self.cfg.approach_height_m - 1.0:.0f} m in {self.TAKEOFF_MAX_S:.0f} s"
+                )
+                return
+            if self.armed:  # still on the deck: not left idling there (refused in flight)
+                self._request_disarm(now)
+            self.commanding = False
+            self._finish("aborted", f"takeoff not taken in {self.TAKEOFF_MAX_S:.0f} s: stopped, disarm asked")
+            return
+        if not self.guided_armed():
+            if self._takeoff_engaged:
+                self.supervisor.events["mode_lost"] += 1
+                self.commanding = False
+                self._finish("aborted", f"vehicle left {ours} or disarmed during the takeoff: stopped commanding")
+                return
+            if now - self._takeoff_asked_s >= self.TAKEOFF_RETRY_S - 1e-9:
+                self._takeoff_asked_s = now
+                self.out.set_mode(*self.flavour.mode_command(ours))
+                self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            return
+        if not self._takeoff_engaged:
+            self._takeoff_engaged, self._takeoff_from_m, self._takeoff_asked_s = True, height, -math.inf
+        if height < self._takeoff_from_m + self.TAKEOFF_CLIMB_M:
+            if now - self._takeoff_asked_s >= self.TAKEOFF_RETRY_S - 1e-9:
+                if self._takeoff_asked_s == -math.inf:
+                    self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: takeoff to {self.cfg.approach_height_m:.0f} m")
+                self._takeoff_asked_s = now
+                self.out.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, self.cfg.approach_height_m)
+            return
         if height > self.cfg.approach_height_m - 1.0:
             self.supervisor.enter(Phase.APPROACH, now)
 

@@ -59,6 +59,22 @@ class Flavour:
         return float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(COPTER_MODES[name]), 0.0
 
 
+COPTER_TYPES = frozenset(
+    (
+        mavlink.MAV_TYPE_QUADROTOR,
+        mavlink.MAV_TYPE_HEXAROTOR,
+        mavlink.MAV_TYPE_OCTOROTOR,
+        mavlink.MAV_TYPE_TRICOPTER,
+        mavlink.MAV_TYPE_COAXIAL,
+        mavlink.MAV_TYPE_HELICOPTER,
+        mavlink.MAV_TYPE_DECAROTOR,
+        mavlink.MAV_TYPE_DODECAROTOR,
+    )
+)
+"""The HEARTBEAT types ArduCopter reports (by its FRAME_CLASS): the ArduPilot vehicles whose
+modes ``mode_mapping_acm`` names. ArduPlane (a quadplane too) and Rover number theirs
+otherwise."""
+
 ARDUPILOT = Flavour("ardupilot", "GUIDED", "GUID_TIMEOUT", stream_before_ours=False)
 PX4 = Flavour("px4", "OFFBOARD", "COM_OF_LOSS_T", stream_before_ours=True, timeout_floor_s=0.5)
 

@@ -179,8 +179,7 @@ class MavlinkLink:
         for name, hz in rates_hz.items():
             msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
             self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
-        for name in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
-            self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, getattr(mavlink, f"MAVLINK_MSG_ID_{name}"))
+        self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
         self._send(mavlink.MAVLink_param_request_read_message(*self.target, b"SIM_SPEEDUP", -1))
 
     def close(self) -> None:

@@ -509,7 +509,7 @@ def test_touchdown_ends_with_summary_and_disarm():
     world.start()
     world.run(3.0)
     assert comp.supervisor.phase == Phase.LANDING
-    for _ in range(200):  # descend onto the pad at 0.3 m/s, and stop on it
+    for _ in range(round((Companion.CONFIRM_S + 7.0) / 0.05)):  # onto the pad at 0.3 m/s, then stop on it
         world.veh[1] = np.array([0.0, 0.0, 0.3 if world.veh[0][2] < 0 else 0.0])
         world.veh[0] = np.minimum(world.veh[0] + world.veh[1] * 0.05, [np.inf, np.inf, 0.0])
         world.step()
@@ -1115,7 +1115,7 @@ def land_on_a_rising_deck(beacon_error_m_s, reported_after_contact_m_s=0.0, desc
     deck_d, dt = -0.3, 0.05
     world.pad[1] = np.array([0.0, 0.0, deck_d + beacon_error_m_s])  # what the beacon says
     on_deck_samples = 0
-    for _ in range(200):
+    for _ in range(round((Companion.CONFIRM_S + 7.0) / dt)):  # the descent, then the wait for a word
         world.pad[0] = world.pad[0] + np.array([0.0, 0.0, deck_d * dt])
         on_deck = world.veh[0][2] >= world.pad[0][2]
         on_deck_samples += on_deck
@@ -1174,3 +1174,146 @@ def test_crash_disarm_after_the_vehicle_settled_on_the_deck_keeps_the_impact():
             break
     s = comp.summary()
     assert s["outcome"] == "crashed" and s["v_rel_z"] == pytest.approx(1.2, abs=0.05)
+
+
+def takeoff_world():
+    """A Copter disarmed in LOITER on the pad, the companion told to take off."""
+    comp, out = make(takeoff=True, approach_height_m=5.0)
+    world = World(comp, veh_pos=(0.0, 0.0, 0.0))
+    world.mode, world.armed = COPTER_MODES["LOITER"], False
+    world.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
+    world.start()
+    world.run(3.0)
+    assert comp.supervisor.phase == Phase.TAKEOFF
+    return comp, out, world
+
+
+def sent(out, cmd):
+    return [p for c, p in out.commands if c == cmd]
+
+
+def test_takeoff_asks_for_guided_and_arm_at_a_retry_rate_and_then_leaves_the_pilot_alone():
+    """Until the vehicle is GUIDED and armed the companion asks for both once a
+    TAKEOFF_RETRY_S (not every tick); after it has been, a pilot who disarms it on the deck
+    (or takes the mode) has it: the companion stops, and asks for nothing again."""
+    comp, out, world = takeoff_world()
+    world.run(2.0)
+    arms = [p for p in sent(out, mavlink.MAV_CMD_COMPONENT_ARM_DISARM) if p[0] == 1]
+    assert 2 <= len(arms) <= 2.0 / Companion.TAKEOFF_RETRY_S + 2 and len(out.modes) == len(arms)
+    world.mode, world.armed = GUIDED, True
+    world.run(1.5)  # a heartbeat a second
+    assert sent(out, mavlink.MAV_CMD_NAV_TAKEOFF) and comp.outcome is None
+    world.armed = False  # the pilot disarms before it has climbed
+    n = len(out.commands), len(out.modes)
+    world.run(2.0)
+    assert comp.outcome == "aborted" and "during the takeoff" in comp.reason
+    assert (len(out.commands), len(out.modes)) == n  # no re-arm, no mode taken back
+
+
+def test_a_takeoff_that_is_not_taken_is_asked_again_then_given_up_on_the_deck():
+    """NAV_TAKEOFF lost or refused: asked again each TAKEOFF_RETRY_S while the vehicle sits
+    on the deck; after TAKEOFF_MAX_S the companion stops and asks for the disarm (no climb-out
+    from a deck it never left), rather than leave it armed and idling there."""
+    comp, out, world = takeoff_world()
+    world.mode, world.armed = GUIDED, True
+    world.run(3.5)
+    assert len(sent(out, mavlink.MAV_CMD_NAV_TAKEOFF)) >= 3 and comp.outcome is None
+    world.run(Companion.TAKEOFF_MAX_S)
+    assert comp.outcome == "aborted" and "takeoff not taken" in comp.reason
+    assert sent(out, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)[-1][0] == 0 and not out.velocities
+
+
+def test_a_takeoff_taken_goes_on_to_the_approach():
+    comp, out, world = takeoff_world()
+    world.mode, world.armed = GUIDED, True
+    world.landed_state = mavlink.MAV_LANDED_STATE_IN_AIR
+    for _ in range(200):
+        world.veh[0] = world.veh[0] + np.array([0.0, 0.0, -0.1])  # climbing at 2 m/s
+        world.step()
+        if comp.supervisor.phase != Phase.TAKEOFF:
+            break
+    assert comp.supervisor.phase == Phase.APPROACH and comp.outcome is None
+    assert len(sent(out, mavlink.MAV_CMD_NAV_TAKEOFF)) == 1  # taken: not asked again
+
+
+@pytest.mark.parametrize(
+    "vehicle_type", [mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_TYPE_VTOL_QUADROTOR, mavlink.MAV_TYPE_GROUND_ROVER]
+)
+def test_an_ardupilot_vehicle_that_is_not_a_copter_is_refused(vehicle_type):
+    """ArduPlane (a quadplane too) and Rover number their modes otherwise (4 is ACRO on
+    Plane): refused at its first HEARTBEAT, nothing sent to it."""
+    comp, out = make(engage=True)
+    beat = heartbeat(COPTER_MODES["LOITER"], True)
+    beat.type = vehicle_type
+    comp.on_message(beat, 0.0)
+    assert comp.outcome == "aborted" and f"MAV_TYPE {vehicle_type}" in comp.reason and "multicopter" in comp.reason
+    world = World(comp)
+    world.mode = COPTER_MODES["LOITER"]
+    world.run(2.0)
+    assert not out.modes and not out.commands and not out.setpoints
+
+
+def test_home_position_is_not_the_origin():
+    """LOCAL_POSITION_NED is relative to the EKF origin (GPS_GLOBAL_ORIGIN); ArduPilot moves
+    home to wherever it arms, on a ship maybe kilometres away."""
+    comp, _ = make()
+    comp.on_message(heartbeat(), 0.0)
+    comp.on_message(
+        Msg("HOME_POSITION", latitude=int(ORIGIN[0] * 1e7) + 10000, longitude=int(ORIGIN[1] * 1e7), altitude=0), 0.1
+    )
+    assert comp.ship.origin is None and "origin" not in comp.seen
+    comp.on_message(
+        Msg(
+            "GPS_GLOBAL_ORIGIN",
+            latitude=int(ORIGIN[0] * 1e7),
+            longitude=int(ORIGIN[1] * 1e7),
+            altitude=int(ORIGIN[2] * 1000),
+        ),
+        0.2,
+    )
+    assert comp.ship.origin is not None and "origin" in comp.seen
+
+
+def test_a_touchdown_confirmed_by_the_landed_state_is_disarmed():
+    """The disarms sent before the land detector fired were refused; once the autopilot says
+    landed, one more is sent (a Copter left armed in GUIDED idles on the deck)."""
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+    world.run(3.0)
+    world.veh[0], world.veh[1] = np.zeros(3), np.zeros(3)
+    world.run(0.2)
+    world.run(Companion.SETTLE_S + 0.2)
+    assert comp.supervisor.phase == Phase.TOUCHDOWN and comp.outcome is None
+    before = len(sent(out, mavlink.MAV_CMD_COMPONENT_ARM_DISARM))
+    world.feed(Msg("EXTENDED_SYS_STATE", vtol_state=3, landed_state=mavlink.MAV_LANDED_STATE_ON_GROUND))
+    comp.tick(world.t)  # the same instant as the last tick: no press retry is due
+    assert comp.outcome == "landed" and comp.summary()["touchdown_confirmed_by"] == "landed state"
+    disarms = sent(out, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert len(disarms) == before + 1 and disarms[-1][0] == 0
+
+
+def test_another_component_of_the_vehicles_system_is_not_the_autopilot():
+    """A gimbal on the vehicle's system (component 154) stamps its messages on a boot clock
+    of its own: counted foreign and ignored, never read as the autopilot rebooting, and the
+    autopilot's own state goes on being taken."""
+    comp, out = make()
+    world = World(comp)
+    world.start()
+    world.run(3.0)
+    rejected, seen = comp.counts["rejected"], comp.seen["LOCAL_POSITION_NED"]
+    for i in range(30):
+        world.feed(Msg("ATTITUDE", compid=154, time_boot_ms=500_000 + 100 * i, roll=0.5, pitch=0.0, yaw=1.0))
+        world.feed(
+            Msg(
+                "HEARTBEAT",
+                compid=154,
+                type=mavlink.MAV_TYPE_GIMBAL,
+                autopilot=mavlink.MAV_AUTOPILOT_INVALID,
+                base_mode=0,
+                custom_mode=0,
+            )
+        )
+    world.run(1.0)
+    assert comp.counts["foreign"] >= 60 and comp.counts["rejected"] == rejected
+    assert comp.seen["LOCAL_POSITION_NED"] > seen and comp.outcome is None

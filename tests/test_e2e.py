@@ -207,7 +207,10 @@ def test_landing_on_a_px4_autopilot(flight, who):
     landing then runs as on Copter, with COM_OF_LOSS_T in place of GUID_TIMEOUT and the
     touchdown confirmed by the autopilot."""
     args = ("--guidance", "ppo", *(("--engage",) if who == "engage" else ()))
-    f = flight(("--speedup", "10", "--ship", "paper", "--seed", "3", "--autopilot", "px4"), args)
+    # At 5x, not the other landings' 10x: PX4 leaves OFFBOARD after COM_OF_LOSS_T (0.5 vehicle
+    # seconds) without a setpoint, which at 10x is a 50 ms stall of the companion on a busy
+    # 2-core machine (it happened under load); Copter's GUID_TIMEOUT only brakes and holds.
+    f = flight(("--speedup", "5", "--ship", "paper", "--seed", "3", "--autopilot", "px4"), args)
     if who == "pilot":
         assert f.wait_text("switch to OFFBOARD", 60) is not None
         acks = []

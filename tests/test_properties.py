@@ -164,7 +164,7 @@ MESSAGE = st.one_of(
     ),
     st.builds(lambda v: Msg("PARAM_VALUE", param_id="SIM_SPEEDUP", param_value=v), _bad_float()),
     st.builds(
-        lambda lat, lon, alt: Msg("HOME_POSITION", latitude=lat, longitude=lon, altitude=alt),
+        lambda lat, lon, alt: Msg("GPS_GLOBAL_ORIGIN", latitude=lat, longitude=lon, altitude=alt),
         st.integers(-(2**31), 2**31 - 1),
         st.integers(-(2**31), 2**31 - 1),
         st.integers(-(2**31), 2**31 - 1),

@@ -195,6 +195,9 @@ def test_malformed_and_foreign_packets_are_ignored():
         flipped[6] ^= 0xFF
         sock.sendto(bytes(flipped), addr)  # bad CRC
         c.mav.command_long_send(42, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0)  # foreign
+        # answered only once the SITL has read the burst before it: the counted setpoints
+        # below then meet an empty socket buffer (the burst nearly fills one)
+        assert command(c, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION) is not None
         for _ in range(20):
             c.mav.set_position_target_local_ned_send(
                 0, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, ACCEL_ONLY, 0, 0, 0, 0, 0, 0, float("nan"), 0, float("inf"), 0, 0
