@@ -192,6 +192,8 @@ class Companion:
         self.disarm_accepted = False  # the autopilot accepted the disarm sent at a contact
         self.disarm = {"requests": 0, "refusals": 0}  # this contact's disarms sent, and refused
         self._disarm_sent_s = -math.inf
+        self.handback: dict[str, Any] | None = None  # the mode handed to: requests, confirmed
+        self._handback_since_s = self._handback_sent_s = -math.inf
         self._takeoff_engaged = False  # TAKEOFF: the vehicle has been ours and armed
         self._takeoff_from_m = 0.0  # ... at this height over the pad
         self._takeoff_asked_s = -math.inf  # the last request (mode and arm, then NAV_TAKEOFF)
@@ -598,6 +600,7 @@ class Companion:
         now = self.clock.now(mono_s)
         phase = self.supervisor.phase
         if phase in (Phase.DONE, Phase.ABORTED):
+            self._confirm_handback(now)
             return
         self._configure_autopilot(mono_s)
         if "heartbeat" in self.seen and mono_s - self._timesync_sent_mono >= self.TIMESYNC_PERIOD_S:
@@ -642,7 +645,7 @@ class Companion:
                 )
                 # Not left armed with nobody commanding: the autopilot's LAND descends onto
                 # the deck and disarms when its own detector fires.
-                self.out.set_mode(*self.flavour.mode_command(self.flavour.local_name("LAND")))
+                self._hand_to(self.flavour.local_name("LAND"), now)
             self.confirmed_by = self.confirmation()
             if self.confirmed_by == "landed state" and self.armed:
                 # the disarms sent before were refused in flight; on the ground it is taken (a
@@ -954,8 +957,44 @@ class Companion:
     def _hand_back(self, now: float, reason: str) -> None:
         if self.guided_armed():
             self._send(np.array([0.0, 0.0, -1.0]), now)  # climb away from the deck
-        self.out.set_mode(*self.flavour.mode_command(self.flavour.local_name(self.cfg.handback_mode)))
+        self._hand_to(self.flavour.local_name(self.cfg.handback_mode), now)
         self._finish("aborted", reason)
+
+    HANDBACK_RETRY_S = 0.5  # vehicle seconds between requests for the hand-back's mode
+    HANDBACK_CONFIRM_S = 3.0  # ... until its HEARTBEAT shows it (or the vehicle disarmed)
+
+    def _hand_to(self, mode: str, now: float) -> None:
+        """Hand the vehicle to the autopilot's ``mode`` (this dialect's name): asked for now
+        and again every HANDBACK_RETRY_S until a HEARTBEAT shows it, or the vehicle is
+        disarmed, for HANDBACK_CONFIRM_S (:meth:`_confirm_handback`, on the ticks after the
+        end; the process runs on while :attr:`handing_back`). A lost or refused request would
+        leave a Copter braked in GUIDED with nobody commanding it."""
+        self.handback = {"mode": mode, "requests": 0, "confirmed": None}
+        self._handback_since_s = now
+        self._request_handback(now)
+
+    def _request_handback(self, now: float) -> None:
+        assert self.handback is not None
+        self.out.set_mode(*self.flavour.mode_command(self.handback["mode"]))
+        self.handback["requests"] += 1
+        self._handback_sent_s = now
+
+    @property
+    def handing_back(self) -> bool:
+        """A hand-back asked for and not yet shown by the autopilot (nor given up on)."""
+        return self.handback is not None and self.handback["confirmed"] is None
+
+    def _confirm_handback(self, now: float) -> None:
+        if not self.handing_back or not math.isfinite(now):
+            return
+        assert self.handback is not None
+        if self.flavour.mode_name(self.mode) == self.handback["mode"] or not self.armed:
+            self.handback["confirmed"] = True
+        elif now - self._handback_since_s >= self.HANDBACK_CONFIRM_S - 1e-9:
+            self.handback["confirmed"] = False
+            self._say(mavlink.MAV_SEVERITY_CRITICAL, f"Companion: {self.handback['mode']} not taken: take over")
+        elif now - self._handback_sent_s >= self.HANDBACK_RETRY_S - 1e-9:
+            self._request_handback(now)
 
     def _height_over_last_fix(self) -> float:
         """The vehicle's height over the pad's last beacon fix (inf without either)."""
@@ -1074,6 +1113,7 @@ class Companion:
         out["policy"] = policy
         out["safety_events"] = dict(self.supervisor.events)
         out["autopilot"] = self.flavour.name  # ardupilot (GUIDED) or px4 (OFFBOARD), from its HEARTBEAT
+        out["handback"] = self.handback  # the mode handed to, its requests, whether shown (None: no hand-back)
         out["guid_timeout_s"] = self.guid_timeout_confirmed  # GUID_TIMEOUT or COM_OF_LOSS_T; None: not confirmed
         out["round_trip_s"] = self.round_trip.estimate_s()  # TIMESYNC, vehicle seconds (None: no echo)
         out["lead_s"] = self.lead_s()

@@ -135,10 +135,11 @@ def run(
     last_status = 0.0
     try:
         link.heartbeat()
-        while comp.outcome is None:
+        while comp.outcome is None or comp.handing_back:  # then until the hand-back is shown
             mono = time.monotonic()
             if mono - start > wall_timeout_s:
-                comp._finish("aborted", f"no result after {wall_timeout_s:.0f} s")
+                if comp.outcome is None:
+                    comp._finish("aborted", f"no result after {wall_timeout_s:.0f} s")
                 break
             for msg in link.poll():
                 comp.on_message(msg, time.monotonic())

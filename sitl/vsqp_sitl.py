@@ -13,7 +13,9 @@ plus a ship landing beacon (sysid 17), on the same links:
 ``--out``): ``udp:H:P`` is pymavlink's ``udpout``; ``tcp:H:P`` connects out. ``--master``
 adds endpoints that wait for clients (``udpin:``, ``tcpin:``). Time is simulated: with
 ``--speedup K`` the world runs K times faster than the wall clock, messages are stamped
-in simulated time, and ``SIM_SPEEDUP`` tells clients (as ArduPilot's SITL does).
+in simulated time, and ``SIM_SPEEDUP`` tells clients (as ArduPilot's SITL does). A
+process that stalls does not make up the time in a burst: past MAX_CATCH_UP_S behind,
+the world slows down.
 
 Streams (rates per link, changed by MAV_CMD_SET_MESSAGE_INTERVAL, one-off by
 MAV_CMD_REQUEST_MESSAGE): see ``DEFAULT_RATES_HZ``. The physics and the autopilot are
@@ -90,6 +92,22 @@ MAX_RATE_HZ = 400.0
 
 
 TRUTH_FIELDS = ("wall_s", "t_s", "mode", "armed", *STATE_FIELDS)
+
+
+MAX_CATCH_UP_S = 0.05
+"""Wall seconds the simulation may fall behind its speed-up before its clock gives way.
+After a stall of the process (a busy machine) it used to replay the missed vehicle time
+in a burst, a second of it at 10x, with none of the companion's setpoints in it: enough
+for GUID_TIMEOUT (0.3 s) to brake the vehicle and for PX4's COM_OF_LOSS_T (0.5 s) to
+leave OFFBOARD. Now the vehicle's time slows down instead, as if the stall never was."""
+
+
+def paced_origin(wall0: float, sim_elapsed_s: float, speedup: float, now_wall: float) -> float:
+    """The wall-clock origin of the pacing (``sim_elapsed_s`` of simulated time are due at
+    ``wall0 + sim_elapsed_s / speedup``), moved on so the simulation is never more than
+    MAX_CATCH_UP_S behind ``now_wall``."""
+    behind = now_wall - (wall0 + sim_elapsed_s / speedup)
+    return wall0 + behind - MAX_CATCH_UP_S if behind > MAX_CATCH_UP_S else wall0
 
 
 class SitlConfigError(ValueError):
@@ -315,7 +333,9 @@ class Sitl:
             "setpoints": 0,
             "send_errors": 0,
             "commands": 0,
+            "stalls": 0,  # times the pacing gave way (MAX_CATCH_UP_S behind)
         }
+        self.stalled_wall_s = 0.0  # wall seconds it gave away, in all
         self.tlog = open(cfg.tlog, "ab") if cfg.tlog else None  # noqa: SIM115 (closed in close())
         self.truth = open(cfg.truth_log, "w", buffering=1) if cfg.truth_log else None  # noqa: SIM115 (likewise)
         if self.truth is not None:
@@ -367,6 +387,7 @@ class Sitl:
             "t_s": self.t_s,
             "touchdowns": [asdict(td) for td in self.ap.touchdowns],
             "counters": dict(self.counters),
+            "stalled_wall_s": round(self.stalled_wall_s, 4),
             "signing": {k: sum(c[k] for c in sign) for k in sign[0]} if sign else None,
         }
 
@@ -423,8 +444,12 @@ class Sitl:
                     break
                 self.tick()
                 speedup = self.ap.params["SIM_SPEEDUP"]
-                deadline = wall0 + (self.t_s - sim0) / speedup
-                self.wait_until(deadline)
+                paced = paced_origin(wall0, self.t_s - sim0, speedup, time.monotonic())
+                if paced != wall0:
+                    self.counters["stalls"] += 1
+                    self.stalled_wall_s += paced - wall0
+                    wall0 = paced
+                self.wait_until(wall0 + (self.t_s - sim0) / speedup)
         finally:
             self.close()
 

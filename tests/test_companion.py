@@ -76,6 +76,16 @@ def heartbeat(mode=GUIDED, armed=True, autopilot=mavlink.MAV_AUTOPILOT_ARDUPILOT
     return Msg("HEARTBEAT", type=mavlink.MAV_TYPE_QUADROTOR, autopilot=autopilot, base_mode=base, custom_mode=mode)
 
 
+def origin_msg(mtype, north_deg=0.0):
+    """A GPS_GLOBAL_ORIGIN (or HOME_POSITION) at ORIGIN, ``north_deg`` of latitude north."""
+    return Msg(
+        mtype,
+        latitude=int((ORIGIN[0] + north_deg) * 1e7),
+        longitude=int(ORIGIN[1] * 1e7),
+        altitude=int(ORIGIN[2] * 1000),
+    )
+
+
 def ship_heartbeat():
     return Msg(
         "HEARTBEAT",
@@ -133,14 +143,7 @@ class World:
 
     def start(self):
         self.feed(heartbeat(self.mode, self.armed, self.autopilot))
-        self.feed(
-            Msg(
-                "GPS_GLOBAL_ORIGIN",
-                latitude=int(ORIGIN[0] * 1e7),
-                longitude=int(ORIGIN[1] * 1e7),
-                altitude=int(ORIGIN[2] * 1000),
-            )
-        )
+        self.feed(origin_msg("GPS_GLOBAL_ORIGIN"))
         self.feed(ship_heartbeat())
 
     def step(self, dt=0.05):
@@ -1258,19 +1261,9 @@ def test_home_position_is_not_the_origin():
     home to wherever it arms, on a ship maybe kilometres away."""
     comp, _ = make()
     comp.on_message(heartbeat(), 0.0)
-    comp.on_message(
-        Msg("HOME_POSITION", latitude=int(ORIGIN[0] * 1e7) + 10000, longitude=int(ORIGIN[1] * 1e7), altitude=0), 0.1
-    )
+    comp.on_message(origin_msg("HOME_POSITION", north_deg=0.001), 0.1)
     assert comp.ship.origin is None and "origin" not in comp.seen
-    comp.on_message(
-        Msg(
-            "GPS_GLOBAL_ORIGIN",
-            latitude=int(ORIGIN[0] * 1e7),
-            longitude=int(ORIGIN[1] * 1e7),
-            altitude=int(ORIGIN[2] * 1000),
-        ),
-        0.2,
-    )
+    comp.on_message(origin_msg("GPS_GLOBAL_ORIGIN"), 0.2)
     assert comp.ship.origin is not None and "origin" in comp.seen
 
 
@@ -1317,3 +1310,38 @@ def test_another_component_of_the_vehicles_system_is_not_the_autopilot():
     world.run(1.0)
     assert comp.counts["foreign"] >= 60 and comp.counts["rejected"] == rejected
     assert comp.seen["LOCAL_POSITION_NED"] > seen and comp.outcome is None
+
+
+def aborted_far_from_the_deck():
+    """A descent whose beacon goes silent until the companion aborts and hands back."""
+    comp, out, world = descending()
+    world.ship_alive = False
+    world.run(Limits().ship_abort_after_s + 1.5)
+    assert comp.outcome == "aborted" and comp.handing_back and out.modes[-1] == COPTER_MODES["LOITER"]
+    return comp, out, world
+
+
+def test_a_hand_back_is_asked_again_until_the_autopilot_shows_it():
+    """A hand-back's DO_SET_MODE may be lost (or refused): asked again every HANDBACK_RETRY_S
+    until the HEARTBEAT shows the mode; then the companion is done with it."""
+    comp, out, world = aborted_far_from_the_deck()
+    world.run(1.2)  # the vehicle still says GUIDED: asked again
+    assert len(out.modes) >= 2 and set(out.modes) == {COPTER_MODES["LOITER"]} and comp.handing_back
+    world.mode = COPTER_MODES["LOITER"]
+    world.run(1.1)  # a heartbeat a second
+    n = len(out.modes)
+    world.run(2.0)
+    assert not comp.handing_back and len(out.modes) == n
+    assert comp.summary()["handback"] == {"mode": "LOITER", "requests": n, "confirmed": True}
+
+
+def test_a_hand_back_never_shown_is_given_up_with_a_warning():
+    comp, out, world = aborted_far_from_the_deck()
+    world.run(Companion.HANDBACK_CONFIRM_S + 1.0)
+    hb = comp.summary()["handback"]
+    assert hb["confirmed"] is False and not comp.handing_back
+    assert hb["requests"] == pytest.approx(Companion.HANDBACK_CONFIRM_S / Companion.HANDBACK_RETRY_S, abs=1)
+    assert any("LOITER not taken" in t for t in out.texts)
+    n = len(out.modes)
+    world.run(2.0)
+    assert len(out.modes) == n  # given up: nothing more sent

@@ -109,15 +109,11 @@ def vehicle_mode_becomes(gcs, mode, timeout_s=10):
     )
 
 
-def impact_from_sitl(f):
-    note = f.wait_text("impact", 10)
-    return None if note is None else float(note.text.split("impact")[1].split("m/s")[0])
-
-
 @pytest.mark.parametrize("guidance", ["ppo", "pid-rel", "pid-abs"])
 def test_landing_on_the_paper_ship(flight, guidance, tmp_path):
-    truth = tmp_path / "truth.csv"
+    truth, report = tmp_path / "truth.csv", tmp_path / "sitl.json"
     sitl = ("--speedup", "10", "--ship", "paper", "--seed", "3", "--truth-log", str(truth))
+    sitl += ("--report-json", str(report))
     f = flight(sitl, ("--guidance", guidance))
     rc, s, out = f.finish()
     # What the law was given matches the SITL's truth and the commands reached the autopilot
@@ -139,9 +135,11 @@ def test_landing_on_the_paper_ship(flight, guidance, tmp_path):
     # the SITL's land detector refuses a disarm for its first second on the deck, as
     # ArduPilot's and PX4's do: the companion pressed on, asked again and had its word
     assert s["touchdown_confirmed_by"] in ("landed state", "disarm accepted", "disarmed"), s
-    sitl_impact = impact_from_sitl(f)  # the autopilot's own contact report agrees with the companion's
-    if sitl_impact is not None:
-        assert abs(sitl_impact - s["v_rel_z"]) < 0.35
+    # the SITL's ground truth of the first contact (written at each touchdown) agrees with
+    # the companion's verdict (it used to be read from a STATUSTEXT on the ground station's
+    # socket, which nobody drained during the flight: usually lost, the check skipped)
+    contacts = json.loads(report.read_text())["touchdowns"]
+    assert contacts and abs(abs(contacts[0]["impact_m_s"]) - s["v_rel_z"]) < 0.35, (contacts, s)
     assert s["v_rel_z"] is not None and 0 <= s["v_rel_z"] < 5 and s["ttc"] > 2
     assert s["guidance"] == guidance
     assert s["guid_timeout_s"] == pytest.approx(0.3, abs=1e-3)  # set on the autopilot and echoed back
