@@ -27,6 +27,7 @@ import numpy as np
 from pymavlink import mavutil
 
 from companion.estimator import (
+    GRAVITY_M_S2,
     ClockOffset,
     InnerLoopModel,
     Kinematic,
@@ -51,7 +52,12 @@ STREAMS_HZ = {
     "EXTENDED_SYS_STATE": 5.0,
     "HEARTBEAT": 1.0,
 }
-STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in STREAMS_HZ}
+IMU_FALLBACK = "SCALED_IMU"
+"""Asked for in HIGHRES_IMU's place once HIGHRES_IMU has not come for IMU_FALLBACK_AFTER_S
+of the gates: ArduPilot builds HIGHRES_IMU only for boards with more than 1 MB of flash
+(``AP_MAVLINK_MSG_HIGHRES_IMU_ENABLED``), SCALED_IMU everywhere (milli-g, body FRD)."""
+IMU_FALLBACK_AFTER_S = 4.0
+STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in (*STREAMS_HZ, IMU_FALLBACK)}
 
 
 class Outbox(Protocol):
@@ -225,7 +231,8 @@ class Companion:
         self.commanding = False
         self.status_line = ""
         self._mono = 0.0
-        self.arrivals: dict[str, deque] = {name: deque(maxlen=200) for name in STREAMS_HZ}
+        self.arrivals: dict[str, deque] = {name: deque(maxlen=200) for name in (*STREAMS_HZ, IMU_FALLBACK)}
+        self.imu = "HIGHRES_IMU"  # the IMU stream flown on (IMU_FALLBACK once it had to be)
         self.trajectory: list[tuple[float, float, float]] = []  # landing: (t, height, vel_d)
         self.last_ages: tuple[float, float, str] = (math.inf, math.inf, "none")
         self.rejections_logged = 0
@@ -304,12 +311,18 @@ class Companion:
             else:
                 self.counts["rejected"] += 1
                 self._note_rejection("implausible ATTITUDE")
-        elif mtype == "HIGHRES_IMU":
-            if self.vehicle.on_specific_force(imu_stamp(msg.time_usec, now), (msg.xacc, msg.yacc, msg.zacc)):
-                self.seen["HIGHRES_IMU"] = now
+        elif mtype == "HIGHRES_IMU" or (mtype == IMU_FALLBACK and self.imu == IMU_FALLBACK):
+            if mtype == "HIGHRES_IMU":
+                self.imu = "HIGHRES_IMU"  # the better one, whenever it comes
+                stamp, f = imu_stamp(msg.time_usec, now), (msg.xacc, msg.yacc, msg.zacc)
+            else:  # milli-g, stamped in ms since boot
+                stamp = imu_stamp(msg.time_boot_ms * 1000, now)
+                f = tuple(x * GRAVITY_M_S2 / 1000.0 for x in (msg.xacc, msg.yacc, msg.zacc))
+            if self.vehicle.on_specific_force(stamp, f):
+                self.seen["HIGHRES_IMU"] = now  # the IMU gate, whichever stream
             else:
                 self.counts["rejected"] += 1
-                self._note_rejection("implausible HIGHRES_IMU")
+                self._note_rejection(f"implausible {mtype}")
         elif mtype == "EXTENDED_SYS_STATE":
             self.landed_state = msg.landed_state
             self.seen["EXTENDED_SYS_STATE"] = now
@@ -588,10 +601,22 @@ class Companion:
         # The requested rates must be arriving: an autopilot streams its defaults (the SITL 10 Hz,
         # ArduPilot's SRx_ a few Hz) until it takes the request, which can be lost, and a
         # guidance law fed 10 Hz state lands worse. 60 % allows for a lossy link.
-        for name, hz in STREAMS_HZ.items():
+        for name, hz in self.streams().items():
             if self.stream_rate_hz(name, now_s) < self.MIN_RATE_FRACTION * hz:
                 missing.append(f"{name} at {hz:g} Hz")
         return missing
+
+    def streams(self) -> dict[str, float]:
+        """The streams to ask for (SET_MESSAGE_INTERVAL) and their rates: STREAMS_HZ, with
+        IMU_FALLBACK for HIGHRES_IMU once it has not come for IMU_FALLBACK_AFTER_S of the
+        gates (wall seconds: the vehicle clock may not be running yet)."""
+        waited = self.gates_since_mono is not None and self._mono - self.gates_since_mono >= IMU_FALLBACK_AFTER_S
+        if self.imu == "HIGHRES_IMU" and waited and not self.arrivals["HIGHRES_IMU"]:
+            self.imu = IMU_FALLBACK
+            self.log(f"companion: no HIGHRES_IMU in {IMU_FALLBACK_AFTER_S:g} s: asking for {IMU_FALLBACK}")
+        if self.imu == "HIGHRES_IMU":
+            return dict(STREAMS_HZ)
+        return {(IMU_FALLBACK if k == "HIGHRES_IMU" else k): hz for k, hz in STREAMS_HZ.items()}
 
     # --- the tick -------------------------------------------------------------------
 

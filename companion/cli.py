@@ -25,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from companion.app import STREAMS_HZ, TRACE_FIELDS, Companion, CompanionConfig
+from companion.app import TRACE_FIELDS, Companion, CompanionConfig
 from companion.guidance import CREST_SAMPLE_S, make_guidance
 from companion.link import LinkError, MavlinkLink
 from companion.observation import get_layout
@@ -141,8 +141,8 @@ def run(
                 if comp.outcome is None:
                     comp._finish("aborted", f"no result after {wall_timeout_s:.0f} s")
                 break
-            for msg in link.poll():
-                comp.on_message(msg, time.monotonic())
+            for msg, read_mono in link.poll():
+                comp.on_message(msg, read_mono)
             mono = time.monotonic()
             now = comp.clock.now(mono)
             beat_clock = now if math.isfinite(now) else mono
@@ -150,7 +150,7 @@ def run(
                 link.heartbeat()
                 next_heartbeat_s = beat_clock + 1.0
             if comp.supervisor.phase.value == "gates" and mono >= next_request_mono:
-                link.request_streams(STREAMS_HZ)
+                link.request_streams(comp.streams())
                 next_request_mono = mono + 2.0
             if math.isfinite(now):
                 if next_tick_s is None or now + 1.0 < next_tick_s:

@@ -12,6 +12,7 @@ import os
 import select
 import struct
 import time
+from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -89,7 +90,10 @@ class MavlinkLink:
         except (OSError, ValueError):
             pass
 
-    def poll(self) -> list:
+    def poll(self) -> list[tuple[Any, float]]:
+        """The messages waiting, each with the monotonic time it was read: the instant its
+        tlog record is stamped with too, so a replay of the tlog feeds each message when the
+        live run did (stamped after a batch, a busy machine's batch of 50 spread them)."""
         out = []
         for _ in range(500):
             try:
@@ -100,8 +104,9 @@ class MavlinkLink:
                 break
             if msg.get_type() == "BAD_DATA":
                 continue
-            out.append(msg)
-            self._log(msg.get_msgbuf())
+            mono = time.monotonic()
+            out.append((msg, mono))
+            self._log(msg.get_msgbuf(), time.time())
         return out
 
     def _send(self, msg) -> None:
@@ -111,9 +116,10 @@ class MavlinkLink:
             return
         self._log(msg.get_msgbuf())
 
-    def _log(self, buf) -> None:
+    def _log(self, buf, wall_s: float | None = None) -> None:
         if self.tlog is not None and buf:
-            self.tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + bytes(buf))
+            stamp = time.time() if wall_s is None else wall_s
+            self.tlog.write(struct.pack(">Q", int(stamp * 1e6)) + bytes(buf))
             self.tlog.flush()
 
     # --- Outbox ---------------------------------------------------------------------

@@ -46,7 +46,7 @@ from pymavlink import mavutil  # noqa: E402
 if __package__ in (None, ""):  # run as a script: python sitl/vsqp_sitl.py
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sitl.autopilot import FORCE_DISARM_MAGIC, MODES, Autopilot, Params  # noqa: E402
+from sitl.autopilot import FORCE_DISARM_MAGIC, GRAVITY_M_S2, MODES, Autopilot, Params  # noqa: E402
 from sitl.ship import RecordedShip, TabulatedShip, load_record_csv, make_ship  # noqa: E402
 from vsqp_common.config import strict_from_dict  # noqa: E402
 from vsqp_common.files import write_json_atomic  # noqa: E402
@@ -82,6 +82,7 @@ DEFAULT_RATES_HZ = {
     "GLOBAL_POSITION_INT": 10.0,
     "ATTITUDE": 10.0,
     "HIGHRES_IMU": 10.0,
+    "SCALED_IMU": 0.0,  # milli-g: what ArduPilot on a 1 MB board has in HIGHRES_IMU's place
     "EXTENDED_SYS_STATE": 2.0,
     "POSITION_TARGET_LOCAL_NED": 4.0,
     "HOME_POSITION": 0.2,
@@ -143,6 +144,7 @@ class SitlConfig:
     duration_s: float | None = None
     max_episode_s: float = 3600.0
     wait_for_client: bool = False  # hold the clock at 0 (heartbeats only) until a client speaks
+    highres_imu: bool = True  # False: a build without HIGHRES_IMU (ArduPilot's boards of 1 MB flash)
     stream_rates_hz: dict[str, float] | None = None  # per-message default rates, e.g. {ATTITUDE: 4}
 
     def __post_init__(self) -> None:
@@ -256,6 +258,8 @@ class Link:
             self.ship.signing.timestamp = self.vehicle.signing.timestamp
         # per-link stream intervals (s) and next due times (sim s)
         rates = {**DEFAULT_RATES_HZ, **(sim.cfg.stream_rates_hz or {})}
+        if not sim.cfg.highres_imu:
+            rates["HIGHRES_IMU"] = 0.0
         self.default_hz = rates
         self.interval_s = {name: (1.0 / hz if hz > 0 else 0.0) for name, hz in rates.items()}
         self.next_due_s = {name: 0.0 for name in DEFAULT_RATES_HZ}
@@ -576,12 +580,14 @@ class Sitl:
             return mavlink.MAV_RESULT_ACCEPTED
         return mavlink.MAV_RESULT_UNSUPPORTED
 
-    @staticmethod
-    def stream_name(msg_id: float) -> str | None:
+    def stream_name(self, msg_id: float) -> str | None:
+        """The streamable message of ``msg_id`` (None: unknown, or not in this build)."""
         if not math.isfinite(msg_id):
             return None
         cls = mavlink.mavlink_map.get(int(msg_id))
         name = cls.msgname if cls is not None else None
+        if name == "HIGHRES_IMU" and not self.cfg.highres_imu:
+            return None
         return name if name in STREAMABLE else None
 
     def set_interval(self, link: Link, msg_id: float, interval_us: float) -> int:
@@ -760,6 +766,10 @@ class Sitl:
             return m.MAVLink_highres_imu_message(
                 boot_us, *f.tolist(), 0.0, 0.0, 0.0, 0.2, 0.0, 0.4, pressure_hpa, 0.0, alt, 20.0, 0x1FFF, 0
             )
+        if name == "SCALED_IMU":
+            f = ap.specific_force_body() + self.noise(0.05)
+            milli_g = [int(np.clip(round(x * 1000.0 / GRAVITY_M_S2), -32768, 32767)) for x in f.tolist()]
+            return m.MAVLink_scaled_imu_message(tb, *milli_g, 0, 0, 0, 0, 0, 0, 2000)
         if name == "EXTENDED_SYS_STATE":
             return m.MAVLink_extended_sys_state_message(m.MAV_VTOL_STATE_MC, ap.landed_state)
         if name == "POSITION_TARGET_LOCAL_NED":
@@ -856,6 +866,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, dest="duration_s", help="stop after this simulated time")
     p.add_argument(
         "--wait-for-client", action="store_true", default=None, help="start the clock when a client first speaks"
+    )
+    p.add_argument(
+        "--no-highres-imu",
+        action="store_false",
+        dest="highres_imu",
+        default=None,
+        help="a build without HIGHRES_IMU (ArduPilot on a 1 MB board): SCALED_IMU only",
     )
     return p
 

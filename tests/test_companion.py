@@ -8,7 +8,7 @@ import pymap3d
 import pytest
 from pymavlink import mavutil
 
-from companion.app import GUIDED, Companion, CompanionConfig
+from companion.app import GUIDED, IMU_FALLBACK_AFTER_S, Companion, CompanionConfig
 from companion.estimator import GRAVITY_M_S2
 from companion.flavour import COPTER_MODES
 from companion.guidance import PidRel, PpoGuidance
@@ -97,15 +97,20 @@ def ship_heartbeat():
     )
 
 
-def vehicle_msgs(t_s, pos, vel, acc):
+def vehicle_msgs(t_s, pos, vel, acc, imu="HIGHRES_IMU"):
     tb = int(round(t_s * 1000))
     f_ned = np.asarray(acc) - [0, 0, GRAVITY_M_S2]
     roll, pitch = 0.1, -0.05
     f_body = body_from_ned(roll, pitch, 0.0) @ f_ned
+    if imu == "HIGHRES_IMU":
+        imu_msg = Msg("HIGHRES_IMU", time_usec=tb * 1000, xacc=f_body[0], yacc=f_body[1], zacc=f_body[2])
+    else:  # SCALED_IMU: milli-g
+        mg = [int(round(x * 1000 / GRAVITY_M_S2)) for x in f_body]
+        imu_msg = Msg("SCALED_IMU", time_boot_ms=tb, xacc=mg[0], yacc=mg[1], zacc=mg[2])
     return [
         Msg("LOCAL_POSITION_NED", time_boot_ms=tb, x=pos[0], y=pos[1], z=pos[2], vx=vel[0], vy=vel[1], vz=vel[2]),
         Msg("ATTITUDE", time_boot_ms=tb, roll=roll, pitch=pitch, yaw=0.0),
-        Msg("HIGHRES_IMU", time_usec=tb * 1000, xacc=f_body[0], yacc=f_body[1], zacc=f_body[2]),
+        imu_msg,
     ]
 
 
@@ -137,6 +142,7 @@ class World:
         self.autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
         self.landed_state = mavlink.MAV_LANDED_STATE_IN_AIR
         self.vehicle_alive = self.ship_alive = True
+        self.imu = "HIGHRES_IMU"  # or SCALED_IMU: an ArduPilot build without HIGHRES_IMU
 
     def feed(self, m):
         self.comp.on_message(m, self.t)  # mono clock == vehicle clock (speed-up 1)
@@ -153,7 +159,7 @@ class World:
                 self.feed(heartbeat(self.mode, self.armed, self.autopilot))
             if round(self.t * 20) % 4 == 0:
                 self.feed(Msg("EXTENDED_SYS_STATE", vtol_state=3, landed_state=self.landed_state))
-            for m in vehicle_msgs(self.t, *self.veh):
+            for m in vehicle_msgs(self.t, *self.veh, imu=self.imu):
                 self.feed(m)
         if self.ship_alive and round(self.t * 20) % 2 == 0:
             self.feed(ship_msg(self.t, *self.pad))
@@ -1345,3 +1351,34 @@ def test_a_hand_back_never_shown_is_given_up_with_a_warning():
     n = len(out.modes)
     world.run(2.0)
     assert len(out.modes) == n  # given up: nothing more sent
+
+
+def test_without_highres_imu_the_companion_asks_for_scaled_imu_and_flies_on_it():
+    """ArduPilot builds HIGHRES_IMU only for boards of more than 1 MB flash: with none in
+    IMU_FALLBACK_AFTER_S of the gates the companion asks for SCALED_IMU (milli-g) instead,
+    passes the gates on it and measures the acceleration from it."""
+    comp, out = make()
+    world = World(comp)
+    world.imu = "SCALED_IMU"
+    world.veh[2] = np.array([0.3, -0.2, 0.5])
+    world.start()
+    world.run(2.0)
+    assert comp.supervisor.phase == Phase.GATES and "HIGHRES_IMU" in comp.streams()
+    assert any("HIGHRES_IMU" in g for g in comp.missing_gates(world.t))
+    world.run(IMU_FALLBACK_AFTER_S)
+    assert "SCALED_IMU" in comp.streams() and "HIGHRES_IMU" not in comp.streams()
+    world.run(3.0)
+    assert comp.supervisor.phase != Phase.GATES and comp.outcome is None
+    assert np.allclose(comp.vehicle.acc, world.veh[2], atol=0.02)
+
+
+def test_scaled_imu_is_not_flown_on_while_highres_imu_comes():
+    """Both coming: HIGHRES_IMU (float m/s^2) is the one used, SCALED_IMU ignored."""
+    comp, out = make()
+    world = World(comp)
+    world.start()
+    world.run(IMU_FALLBACK_AFTER_S + 3.0)
+    assert comp.imu == "HIGHRES_IMU" and comp.supervisor.phase != Phase.GATES
+    acc = comp.vehicle.acc.copy()
+    world.feed(Msg("SCALED_IMU", time_boot_ms=int(world.t * 1000), xacc=500, yacc=0, zacc=-1000))
+    assert np.array_equal(comp.vehicle.acc, acc)

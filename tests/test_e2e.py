@@ -153,6 +153,15 @@ def test_landing_on_a_measured_record(flight, usv_record_csv, guidance):
     assert s["outcome"] in ("landed", "crashed"), (s, out)
 
 
+def test_landing_on_an_autopilot_without_highres_imu(flight, tmp_path):
+    """The SITL as ArduPilot on a board of 1 MB flash (no HIGHRES_IMU, SET_MESSAGE_INTERVAL
+    for it denied): the companion asks for SCALED_IMU after IMU_FALLBACK_AFTER_S and lands."""
+    f = flight(("--speedup", "10", "--ship", "paper", "--seed", "3", "--no-highres-imu"), ("--guidance", "pid-rel"))
+    rc, s, out = f.finish()
+    assert s["outcome"] in ("landed", "crashed"), (s, out)
+    assert "asking for SCALED_IMU" in (tmp_path / "log" / "companion.log").read_text()
+
+
 def test_takeoff_from_the_deck_then_land(flight):
     f = flight(("--speedup", "10", "--ship", "paper", "--start", "deck"), ("--guidance", "pid-rel", "--takeoff"))
     assert f.wait_text("Takeoff to 10.0 m") is not None

@@ -384,3 +384,28 @@ def test_a_stalled_sitl_does_not_replay_the_stall():
         out, _ = proc.communicate(timeout=10)
         stalls = re.search(r"'stalls': (\d+)", out.split("stopped at")[1])
         assert stalls is not None and int(stalls.group(1)) >= 1  # counted (the fault matrix reports them)
+
+
+def test_free_ports_are_below_the_ephemeral_range_and_never_handed_out_twice():
+    """A port the kernel picks (bind to 0) comes from the ephemeral range, where a socket
+    that sends without binding can take it before the process it was meant for binds it."""
+    from tools.demo import free_port
+
+    low, high = (int(x) for x in open("/proc/sys/net/ipv4/ip_local_port_range").read().split())
+    ports = [free_port() for _ in range(30)]
+    assert len(set(ports)) == len(ports) and all(p < low or p > high for p in ports)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", ports[-1]))  # free for UDP and TCP when handed out
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", ports[-1]))
+
+
+def test_a_build_without_highres_imu_denies_it_and_streams_scaled_imu_on_request():
+    with running_sitl("--speedup", "5", "--no-highres-imu") as (_, c):
+        hires = command(c, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, 50_000)
+        assert hires is not None and hires.result == mavlink.MAV_RESULT_DENIED
+        scaled = command(c, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_SCALED_IMU, 50_000)
+        assert scaled is not None and scaled.result == mavlink.MAV_RESULT_ACCEPTED
+        m = wait_for(c, is_("SCALED_IMU"), 5)
+        assert m is not None and abs(m.zacc + 1000) < 100  # hovering: -1 g on the body z axis, in milli-g
+        assert wait_for(c, is_("HIGHRES_IMU"), 1.0) is None

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import random
 import socket
 import subprocess
 import sys
@@ -16,11 +17,31 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
+PORTS = range(20000, 32768)
+"""Where free_port looks: under Linux's ephemeral range (32768-60999), from which the
+sockets that send without binding (pymavlink's ``udpout``, a relay's) take theirs. A port
+the kernel handed out (bind to 0) was from that range, so between this check and the
+process that binds it later (seconds, on a busy machine) one of those could take it."""
+_handed: set[int] = set()
+
+
 def free_port() -> int:
-    """A free loopback UDP port (for a SITL's ``--out``)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    """A loopback port free for UDP and TCP now (for a SITL's ``--out``, or a server), not
+    handed out before by this process."""
+    rng = random.Random()
+    for _ in range(200):
+        port = rng.choice(PORTS)
+        if port in _handed:
+            continue
+        try:
+            for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
+                with socket.socket(socket.AF_INET, kind) as s:
+                    s.bind(("127.0.0.1", port))
+        except OSError:
+            continue
+        _handed.add(port)
+        return port
+    raise RuntimeError(f"no free loopback port in {PORTS.start}-{PORTS.stop - 1}")
 
 
 def start_sitl(port: int, *args: str, quiet: bool = False) -> subprocess.Popen:
