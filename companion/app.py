@@ -675,8 +675,8 @@ class Companion:
             if self.confirmed_by == "landed state" and self.armed:
                 # the disarms sent before were refused in flight; on the ground it is taken (a
                 # Copter left armed in GUIDED idles its motors on the deck, and its own
-                # auto-disarm waits for a throttle stick at zero)
-                self._request_disarm(now)
+                # auto-disarm waits for a throttle stick at zero): asked until it shows
+                self._hand_to("DISARMED", now)
             self._judge_impact()
             td = self.touchdown
             self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: impact {td.v_rel_z:.2f} m/s ({td.impact_from})")
@@ -889,14 +889,14 @@ class Companion:
         ours = self.flavour.ours
         height = float(k.pad_pos_ned_m[0, 2] - k.vehicle_pos_ned_m[0, 2])
         if now - self.supervisor.phase_since_s > self.TAKEOFF_MAX_S:
-            if self._takeoff_engaged and height >= self._takeoff_from_m + self.TAKEOFF_CLIMB_M:
+            if self.landed_state != mavlink.MAV_LANDED_STATE_ON_GROUND:  # flying: climb clear, hand back
                 self._abort(
                     now, f"takeoff: not at {self.cfg.approach_height_m - 1.0:.0f} m in {self.TAKEOFF_MAX_S:.0f} s"
                 )
                 return
-            if self.armed:  # still on the deck: not left idling there (refused in flight)
-                self._request_disarm(now)
             self.commanding = False
+            if self.armed:  # on the deck, by the autopilot's word: not left idling there
+                self._hand_to("DISARMED", now)
             self._finish("aborted", f"takeoff not taken in {self.TAKEOFF_MAX_S:.0f} s: stopped, disarm asked")
             return
         if not self.guided_armed():
@@ -985,22 +985,28 @@ class Companion:
         self._hand_to(self.flavour.local_name(self.cfg.handback_mode), now)
         self._finish("aborted", reason)
 
-    HANDBACK_RETRY_S = 0.5  # vehicle seconds between requests for the hand-back's mode
-    HANDBACK_CONFIRM_S = 3.0  # ... until its HEARTBEAT shows it (or the vehicle disarmed)
+    HANDBACK_RETRY_S = 0.5  # vehicle seconds between requests (the hand-back's mode, or the disarm)
+    HANDBACK_CONFIRM_S = 3.0  # ... until the HEARTBEAT shows it taken
 
     def _hand_to(self, mode: str, now: float) -> None:
-        """Hand the vehicle to the autopilot's ``mode`` (this dialect's name): asked for now
-        and again every HANDBACK_RETRY_S until a HEARTBEAT shows it, or the vehicle is
-        disarmed, for HANDBACK_CONFIRM_S (:meth:`_confirm_handback`, on the ticks after the
-        end; the process runs on while :attr:`handing_back`). A lost or refused request would
-        leave a Copter braked in GUIDED with nobody commanding it."""
-        self.handback = {"mode": mode, "requests": 0, "confirmed": None}
+        """After the end, hand the vehicle to the autopilot's ``mode`` (this dialect's name;
+        ``DISARMED``: the disarm of a vehicle on the deck): asked for now and again every
+        HANDBACK_RETRY_S until a HEARTBEAT shows it taken, for HANDBACK_CONFIRM_S
+        (:meth:`_confirm_handback`, on the ticks after the end; the process runs on while
+        :attr:`handing_back`). A mode hand-back is taken once the vehicle is out of ours in
+        any mode (the pilot's, a failsafe's: theirs, not asked for again) or disarmed. A lost
+        or refused request would leave a Copter braked in GUIDED with nobody commanding it,
+        or armed and idling on the deck."""
+        self.handback = {"mode": mode, "requests": 0, "confirmed": None, "mode_after": None}
         self._handback_since_s = now
         self._request_handback(now)
 
     def _request_handback(self, now: float) -> None:
         assert self.handback is not None
-        self.out.set_mode(*self.flavour.mode_command(self.handback["mode"]))
+        if self.handback["mode"] == "DISARMED":
+            self._request_disarm(now)
+        else:
+            self.out.set_mode(*self.flavour.mode_command(self.handback["mode"]))
         self.handback["requests"] += 1
         self._handback_sent_s = now
 
@@ -1013,13 +1019,26 @@ class Companion:
         if not self.handing_back or not math.isfinite(now):
             return
         assert self.handback is not None
-        if self.flavour.mode_name(self.mode) == self.handback["mode"] or not self.armed:
+        if not math.isfinite(self._handback_since_s):  # asked for before the clock ran
+            self._handback_since_s = self._handback_sent_s = now
+        disarm = self.handback["mode"] == "DISARMED"
+        if not self.armed or (not disarm and not self.flavour.is_ours(self.mode)):
             self.handback["confirmed"] = True
+            self.handback["mode_after"] = "DISARMED" if not self.armed else self.flavour.mode_name(self.mode)
         elif now - self._handback_since_s >= self.HANDBACK_CONFIRM_S - 1e-9:
             self.handback["confirmed"] = False
-            self._say(mavlink.MAV_SEVERITY_CRITICAL, f"Companion: {self.handback['mode']} not taken: take over")
+            what = "disarm" if disarm else self.handback["mode"]
+            self._say(mavlink.MAV_SEVERITY_CRITICAL, f"Companion: {what} not taken: take over")
         elif now - self._handback_sent_s >= self.HANDBACK_RETRY_S - 1e-9:
             self._request_handback(now)
+
+    def time_out(self, reason: str) -> None:
+        """The process's own time limit: handed back (:meth:`_hand_to`) if it was commanding."""
+        now = self.clock.now(self._mono)
+        if self.commanding and self.guided_armed():
+            self._hand_back(now, reason)
+        else:
+            self._finish("aborted", reason)
 
     def _height_over_last_fix(self) -> float:
         """The vehicle's height over the pad's last beacon fix (inf without either)."""
@@ -1138,7 +1157,8 @@ class Companion:
         out["policy"] = policy
         out["safety_events"] = dict(self.supervisor.events)
         out["autopilot"] = self.flavour.name  # ardupilot (GUIDED) or px4 (OFFBOARD), from its HEARTBEAT
-        out["handback"] = self.handback  # the mode handed to, its requests, whether shown (None: no hand-back)
+        # the mode (or DISARMED) handed to, its requests, whether taken and the mode then (None: none)
+        out["handback"] = dict(self.handback) if self.handback is not None else None
         out["guid_timeout_s"] = self.guid_timeout_confirmed  # GUID_TIMEOUT or COM_OF_LOSS_T; None: not confirmed
         out["round_trip_s"] = self.round_trip.estimate_s()  # TIMESYNC, vehicle seconds (None: no echo)
         out["lead_s"] = self.lead_s()

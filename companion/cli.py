@@ -34,6 +34,8 @@ from vsqp_common.config import strict_from_dict
 from vsqp_common.files import write_json_atomic
 from vsqp_common.signing import counters, read_key_file
 
+HANDBACK_WALL_S = 5.0  # wall seconds past --timeout for the hand-back it ends in to be shown
+
 
 def plot_landing(trajectory: list[tuple[float, float, float]], summary: dict, path: Path) -> None:
     """Height above the pad over time, coloured by vertical speed (matplotlib, on request)."""
@@ -137,9 +139,9 @@ def run(
         link.heartbeat()
         while comp.outcome is None or comp.handing_back:  # then until the hand-back is shown
             mono = time.monotonic()
-            if mono - start > wall_timeout_s:
-                if comp.outcome is None:
-                    comp._finish("aborted", f"no result after {wall_timeout_s:.0f} s")
+            if mono - start > wall_timeout_s and comp.outcome is None:
+                comp.time_out(f"no result after {wall_timeout_s:.0f} s")  # handed back if commanding
+            if mono - start > wall_timeout_s + HANDBACK_WALL_S:
                 break
             for msg, read_mono in link.poll():
                 comp.on_message(msg, read_mono)

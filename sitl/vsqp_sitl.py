@@ -14,8 +14,8 @@ plus a ship landing beacon (sysid 17), on the same links:
 adds endpoints that wait for clients (``udpin:``, ``tcpin:``). Time is simulated: with
 ``--speedup K`` the world runs K times faster than the wall clock, messages are stamped
 in simulated time, and ``SIM_SPEEDUP`` tells clients (as ArduPilot's SITL does). A
-process that stalls does not make up the time in a burst: past MAX_CATCH_UP_S behind,
-the world slows down.
+stall of the process (a busy machine) is made up after it; the stalls are counted
+(``StallCounter``).
 
 Streams (rates per link, changed by MAV_CMD_SET_MESSAGE_INTERVAL, one-off by
 MAV_CMD_REQUEST_MESSAGE): see ``DEFAULT_RATES_HZ``. The physics and the autopilot are
@@ -95,20 +95,35 @@ MAX_RATE_HZ = 400.0
 TRUTH_FIELDS = ("wall_s", "t_s", "mode", "armed", *STATE_FIELDS)
 
 
-MAX_CATCH_UP_S = 0.05
-"""Wall seconds the simulation may fall behind its speed-up before its clock gives way.
-After a stall of the process (a busy machine) it used to replay the missed vehicle time
-in a burst, a second of it at 10x, with none of the companion's setpoints in it: enough
-for GUID_TIMEOUT (0.3 s) to brake the vehicle and for PX4's COM_OF_LOSS_T (0.5 s) to
-leave OFFBOARD. Now the vehicle's time slows down instead, as if the stall never was."""
+class StallCounter:
+    """The SITL's stalls: times it fell more than STALL_S (wall) behind its speed-up, and
+    the wall seconds of the worst lag of each, summed. One stall lasts until it is back on
+    schedule. After a stall the SITL makes the time up, flat out; the companion's clock ran
+    on meanwhile and waits for the vehicle's, so either way its setpoints pause for about
+    the stall times the speed-up (docs/reliability.md, "A lift-off at 10x")."""
 
+    STALL_S = 0.05
 
-def paced_origin(wall0: float, sim_elapsed_s: float, speedup: float, now_wall: float) -> float:
-    """The wall-clock origin of the pacing (``sim_elapsed_s`` of simulated time are due at
-    ``wall0 + sim_elapsed_s / speedup``), moved on so the simulation is never more than
-    MAX_CATCH_UP_S behind ``now_wall``."""
-    behind = now_wall - (wall0 + sim_elapsed_s / speedup)
-    return wall0 + behind - MAX_CATCH_UP_S if behind > MAX_CATCH_UP_S else wall0
+    def __init__(self) -> None:
+        self.stalls = 0
+        self.stalled_wall_s = 0.0
+        self._worst_s: float | None = None  # the lag of the stall under way (None: on schedule)
+
+    def update(self, behind_s: float) -> None:
+        if self._worst_s is None:
+            if behind_s > self.STALL_S:
+                self.stalls += 1
+                self._worst_s = behind_s
+            return
+        if behind_s <= 0.0:
+            self.stalled_wall_s += self._worst_s
+            self._worst_s = None
+        else:
+            self._worst_s = max(self._worst_s, behind_s)
+
+    def total_s(self) -> float:
+        """The stalls' wall seconds, the one under way included."""
+        return self.stalled_wall_s + (self._worst_s or 0.0)
 
 
 class SitlConfigError(ValueError):
@@ -337,9 +352,8 @@ class Sitl:
             "setpoints": 0,
             "send_errors": 0,
             "commands": 0,
-            "stalls": 0,  # times the pacing gave way (MAX_CATCH_UP_S behind)
         }
-        self.stalled_wall_s = 0.0  # wall seconds it gave away, in all
+        self.stall = StallCounter()
         self.tlog = open(cfg.tlog, "ab") if cfg.tlog else None  # noqa: SIM115 (closed in close())
         self.truth = open(cfg.truth_log, "w", buffering=1) if cfg.truth_log else None  # noqa: SIM115 (likewise)
         if self.truth is not None:
@@ -391,7 +405,8 @@ class Sitl:
             "t_s": self.t_s,
             "touchdowns": [asdict(td) for td in self.ap.touchdowns],
             "counters": dict(self.counters),
-            "stalled_wall_s": round(self.stalled_wall_s, 4),
+            "stalls": self.stall.stalls,
+            "stalled_wall_s": round(self.stall.total_s(), 4),
             "signing": {k: sum(c[k] for c in sign) for k in sign[0]} if sign else None,
         }
 
@@ -448,12 +463,9 @@ class Sitl:
                     break
                 self.tick()
                 speedup = self.ap.params["SIM_SPEEDUP"]
-                paced = paced_origin(wall0, self.t_s - sim0, speedup, time.monotonic())
-                if paced != wall0:
-                    self.counters["stalls"] += 1
-                    self.stalled_wall_s += paced - wall0
-                    wall0 = paced
-                self.wait_until(wall0 + (self.t_s - sim0) / speedup)
+                deadline = wall0 + (self.t_s - sim0) / speedup
+                self.stall.update(time.monotonic() - deadline)
+                self.wait_until(deadline)
         finally:
             self.close()
 
@@ -909,7 +921,8 @@ def main(argv: list[str] | None = None) -> int:
         flush=True,
     )
     sim.run()
-    print(f"vsqp-sitl: stopped at t = {sim.t_s:.1f} s; {sim.counters}", flush=True)
+    stalls = f"stalls {sim.stall.stalls} ({sim.stall.total_s():.2f} s)"
+    print(f"vsqp-sitl: stopped at t = {sim.t_s:.1f} s; {sim.counters}; {stalls}", flush=True)
     return 0
 
 

@@ -1232,6 +1232,18 @@ def test_a_takeoff_that_is_not_taken_is_asked_again_then_given_up_on_the_deck():
     assert sent(out, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)[-1][0] == 0 and not out.velocities
 
 
+def test_a_takeoff_given_up_in_the_air_climbs_clear_rather_than_disarm():
+    """Not at height after TAKEOFF_MAX_S but airborne by the autopilot's word (hovering 1 m
+    over the deck): no disarm (refused in flight, and nobody commanding then), an abort."""
+    comp, out, world = takeoff_world()
+    world.mode, world.armed = GUIDED, True
+    world.landed_state = mavlink.MAV_LANDED_STATE_IN_AIR
+    world.veh[0] = np.array([0.0, 0.0, -0.2])  # under the 0.3 m that counts as taken
+    world.run(Companion.TAKEOFF_MAX_S + 2.0)
+    assert comp.outcome is not None or comp.supervisor.phase == Phase.CLIMB_OUT
+    assert not [p for p in sent(out, mavlink.MAV_CMD_COMPONENT_ARM_DISARM) if p[0] == 0]
+
+
 def test_a_takeoff_taken_goes_on_to_the_approach():
     comp, out, world = takeoff_world()
     world.mode, world.armed = GUIDED, True
@@ -1290,6 +1302,11 @@ def test_a_touchdown_confirmed_by_the_landed_state_is_disarmed():
     assert comp.outcome == "landed" and comp.summary()["touchdown_confirmed_by"] == "landed state"
     disarms = sent(out, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
     assert len(disarms) == before + 1 and disarms[-1][0] == 0
+    world.run(1.2)  # lost, or not yet taken: asked again
+    assert len(sent(out, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)) >= before + 3 and comp.handing_back
+    world.armed = False
+    world.run(1.1)
+    assert not comp.handing_back and comp.summary()["handback"]["mode_after"] == "DISARMED"
 
 
 def test_another_component_of_the_vehicles_system_is_not_the_autopilot():
@@ -1338,7 +1355,27 @@ def test_a_hand_back_is_asked_again_until_the_autopilot_shows_it():
     n = len(out.modes)
     world.run(2.0)
     assert not comp.handing_back and len(out.modes) == n
-    assert comp.summary()["handback"] == {"mode": "LOITER", "requests": n, "confirmed": True}
+    assert comp.summary()["handback"] == {"mode": "LOITER", "requests": n, "confirmed": True, "mode_after": "LOITER"}
+
+
+def test_a_hand_back_the_pilot_overrides_is_not_asked_for_again():
+    """The pilot (or a failsafe) puts the vehicle in another mode than the hand-back's: it is
+    out of GUIDED, theirs, and the companion stops asking for LOITER."""
+    comp, out, world = aborted_far_from_the_deck()
+    world.mode = COPTER_MODES["STABILIZE"]
+    world.feed(heartbeat(world.mode, world.armed))
+    world.run(0.2)
+    n = len(out.modes)
+    world.run(2.0)
+    assert len(out.modes) == n and not comp.handing_back
+    assert comp.summary()["handback"]["mode_after"] == "STABILIZE"
+
+
+def test_the_interrupted_run_hands_back_when_it_was_commanding():
+    """The process's own time limit mid-descent: handed back as an abort would be."""
+    comp, out, world = descending()
+    comp.time_out("no result after 240 s")
+    assert comp.outcome == "aborted" and comp.handing_back and out.modes[-1] == COPTER_MODES["LOITER"]
 
 
 def test_a_hand_back_never_shown_is_given_up_with_a_warning():

@@ -139,7 +139,9 @@ def test_landing_on_the_paper_ship(flight, guidance, tmp_path):
     # the companion's verdict (it used to be read from a STATUSTEXT on the ground station's
     # socket, which nobody drained during the flight: usually lost, the check skipped)
     contacts = json.loads(report.read_text())["touchdowns"]
-    assert contacts and abs(abs(contacts[0]["impact_m_s"]) - s["v_rel_z"]) < 0.35, (contacts, s)
+    # the first, unless the companion read one it then saw it fly clear of (its touchdown a later one)
+    judged = contacts if s["contacts_not_held"] else contacts[:1]
+    assert contacts and min(abs(abs(c["impact_m_s"]) - s["v_rel_z"]) for c in judged) < 0.35, (contacts, s)
     assert s["v_rel_z"] is not None and 0 <= s["v_rel_z"] < 5 and s["ttc"] > 2
     assert s["guidance"] == guidance
     assert s["guid_timeout_s"] == pytest.approx(0.3, abs=1e-3)  # set on the autopilot and echoed back
@@ -160,6 +162,17 @@ def test_landing_on_an_autopilot_without_highres_imu(flight, tmp_path):
     rc, s, out = f.finish()
     assert s["outcome"] in ("landed", "crashed"), (s, out)
     assert "asking for SCALED_IMU" in (tmp_path / "log" / "companion.log").read_text()
+
+
+def test_the_process_time_limit_hands_the_vehicle_back(flight):
+    """``--timeout`` runs out mid-flight: the companion hands the vehicle back (LOITER) and
+    stays until the autopilot's HEARTBEAT shows it, rather than leave it braked in GUIDED."""
+    # at 2x a landing takes 15 s and more, the gates 2-5 s: past them, short of a touchdown
+    f = flight(("--speedup", "2", "--ship", "paper", "--seed", "3"), ("--guidance", "pid-rel", "--timeout", "9"))
+    rc, s, out = f.finish()
+    assert s["outcome"] == "aborted" and "no result after 9 s" in s["reason"], (s, out)
+    assert s["handback"]["mode"] == "LOITER" and s["handback"]["confirmed"] is True, s["handback"]
+    assert s["handback"]["mode_after"] == "LOITER"
 
 
 def test_takeoff_from_the_deck_then_land(flight):

@@ -343,47 +343,34 @@ def test_the_px4_dialect_speaks_px4_modes_and_engages_offboard_only_on_a_stream(
         assert value is not None and value.param_value == pytest.approx(1.0)
 
 
-def test_pacing_gives_way_after_a_stall_instead_of_bursting():
-    """On time the pacing's origin stays; 0.5 s of wall time lost at 10x, the simulation is
-    let fall behind by MAX_CATCH_UP_S only, not made to replay the 5 vehicle seconds."""
-    from sitl.vsqp_sitl import MAX_CATCH_UP_S, paced_origin
+def test_stalls_are_counted_once_each_with_their_worst_lag():
+    from sitl.vsqp_sitl import StallCounter
 
-    assert paced_origin(100.0, 2.0, 10.0, 100.2) == 100.0  # due now
-    assert paced_origin(100.0, 2.0, 10.0, 100.2 + MAX_CATCH_UP_S / 2) == 100.0  # a little late: catches up
-    moved = paced_origin(100.0, 2.0, 10.0, 100.7)  # stalled 0.5 s
-    assert 100.7 - (moved + 2.0 / 10.0) == pytest.approx(MAX_CATCH_UP_S)
+    c = StallCounter()
+    for behind in (0.0, 0.01, StallCounter.STALL_S / 2):  # late, but on time within the allowance
+        c.update(behind)
+    assert c.stalls == 0 and c.total_s() == 0.0
+    for behind in (0.2, 0.3, 0.1, 0.0, 0.08, 0.0):  # a stall of 0.3 s at worst, then one of 0.08
+        c.update(behind)
+    assert c.stalls == 2 and c.total_s() == pytest.approx(0.38)
 
 
 @pytest.mark.slow
-def test_a_stalled_sitl_does_not_replay_the_stall():
-    """SIGSTOP the SITL (10x) for 0.6 s: after it resumes its vehicle time runs on at about
-    10x from where it stopped, rather than jumping 6 s ahead in a burst (setpoints from a
-    companion cannot keep up with a burst, and GUID_TIMEOUT or COM_OF_LOSS_T run out)."""
+def test_a_stalled_sitl_counts_the_stall():
+    """SIGSTOP the SITL (10x) for 0.6 s: the stall is in its counters (and so in the fault
+    matrix's landings, which say whether a landing flew on a SITL that kept its pace)."""
     import time
 
     with running_sitl("--speedup", "10") as (proc, c):
-        m = wait_for(c, is_("LOCAL_POSITION_NED"), 5)
-        assert m is not None
-        while c.recv_match(blocking=False) is not None:
-            pass  # drained: the next sample is the SITL's now
-        m = wait_for(c, is_("LOCAL_POSITION_NED"), 5)
-        before = m.time_boot_ms / 1000.0
+        assert wait_for(c, is_("LOCAL_POSITION_NED"), 5) is not None
         proc.send_signal(signal.SIGSTOP)
         time.sleep(0.6)  # the stall itself (not a wait on a condition)
         proc.send_signal(signal.SIGCONT)
-        resumed = time.monotonic()
-        latest = before
-        while time.monotonic() - resumed < 0.2:
-            m = c.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.05)
-            if m is not None:
-                latest = max(latest, m.time_boot_ms / 1000.0)
-        # 0.2 s of wall after the resume is 2 vehicle seconds at 10x (plus the drain and the
-        # 50 ms of catch-up); the old pacing put it 6 s further on
-        assert 0.2 < latest - before < 4.0, latest - before
+        assert wait_for(c, is_("LOCAL_POSITION_NED"), 5) is not None
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=10)
-        stalls = re.search(r"'stalls': (\d+)", out.split("stopped at")[1])
-        assert stalls is not None and int(stalls.group(1)) >= 1  # counted (the fault matrix reports them)
+        stalls = re.search(r"stalls (\d+) \(([0-9.]+) s\)", out.split("stopped at")[1])
+        assert stalls is not None and int(stalls.group(1)) >= 1 and float(stalls.group(2)) >= 0.5, out
 
 
 def test_free_ports_are_below_the_ephemeral_range_and_never_handed_out_twice():
