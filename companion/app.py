@@ -888,23 +888,15 @@ class Companion:
         approach height within TAKEOFF_MAX_S, or abort."""
         ours = self.flavour.ours
         height = float(k.pad_pos_ned_m[0, 2] - k.vehicle_pos_ned_m[0, 2])
-        if now - self.supervisor.phase_since_s > self.TAKEOFF_MAX_S:
-            if self.landed_state != mavlink.MAV_LANDED_STATE_ON_GROUND:  # flying: climb clear, hand back
-                self._abort(
-                    now, f"takeoff: not at {self.cfg.approach_height_m - 1.0:.0f} m in {self.TAKEOFF_MAX_S:.0f} s"
-                )
-                return
+        if not self.guided_armed() and self._takeoff_engaged:
+            self.supervisor.events["mode_lost"] += 1
             self.commanding = False
-            if self.armed:  # on the deck, by the autopilot's word: not left idling there
-                self._hand_to("DISARMED", now)
-            self._finish("aborted", f"takeoff not taken in {self.TAKEOFF_MAX_S:.0f} s: stopped, disarm asked")
+            self._finish("aborted", f"vehicle left {ours} or disarmed during the takeoff: stopped commanding")
+            return
+        if now - self.supervisor.phase_since_s > self.TAKEOFF_MAX_S:
+            self._give_up_takeoff(now, f"takeoff not taken in {self.TAKEOFF_MAX_S:.0f} s", height)
             return
         if not self.guided_armed():
-            if self._takeoff_engaged:
-                self.supervisor.events["mode_lost"] += 1
-                self.commanding = False
-                self._finish("aborted", f"vehicle left {ours} or disarmed during the takeoff: stopped commanding")
-                return
             if now - self._takeoff_asked_s >= self.TAKEOFF_RETRY_S - 1e-9:
                 self._takeoff_asked_s = now
                 self.out.set_mode(*self.flavour.mode_command(ours))
@@ -921,6 +913,25 @@ class Companion:
             return
         if height > self.cfg.approach_height_m - 1.0:
             self.supervisor.enter(Phase.APPROACH, now)
+
+    def _on_the_deck(self, height_m: float) -> bool:
+        """Down, by the autopilot's landed state (or, where it has said nothing, the height)."""
+        if self.landed_state == mavlink.MAV_LANDED_STATE_UNDEFINED:
+            return height_m < self._takeoff_from_m + self.TAKEOFF_CLIMB_M
+        return self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+
+    def _give_up_takeoff(self, now: float, reason: str, height_m: float) -> None:
+        """A takeoff that did not get there: on the deck, stopped and disarmed (not left
+        idling there); in the air, an abort (a climb-out near the deck, then the hand-back)."""
+        if not self.guided_armed():  # never ours (or no longer): nothing to hand back or disarm
+            self.commanding = False
+            self._finish("aborted", reason)
+        elif not self._on_the_deck(height_m):
+            self._abort(now, reason)
+        else:
+            self.commanding = False
+            self._hand_to("DISARMED", now)
+            self._finish("aborted", f"{reason}: stopped, disarm asked")
 
     def _approach_tick(self, now: float, k: Kinematics, rel: np.ndarray) -> None:
         target = Kinematics(
@@ -970,7 +981,8 @@ class Companion:
         self._say(mavlink.MAV_SEVERITY_CRITICAL, f"Abort: {reason}"[:50])
         near_deck = self._height_over_last_fix() < self.CLIMB_OUT_HEIGHT_M
         airborne = self.landed_state != mavlink.MAV_LANDED_STATE_ON_GROUND
-        if self.guided_armed() and near_deck and airborne and self.supervisor.phase in (Phase.APPROACH, Phase.LANDING):
+        phases = (Phase.TAKEOFF, Phase.APPROACH, Phase.LANDING)
+        if self.guided_armed() and near_deck and airborne and self.supervisor.phase in phases:
             # Handed back here, the autopilot's hold (LOITER) keeps its height over the sea,
             # and the deck rose into a vehicle aborted 0.3 m over it at 1.2 m/s (fault matrix).
             self.abort_reason = reason
@@ -1003,8 +1015,8 @@ class Companion:
 
     def _request_handback(self, now: float) -> None:
         assert self.handback is not None
-        if self.handback["mode"] == "DISARMED":
-            self._request_disarm(now)
+        if self.handback["mode"] == "DISARMED":  # (not the touchdown's disarms: those are counted there)
+            self.out.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
         else:
             self.out.set_mode(*self.flavour.mode_command(self.handback["mode"]))
         self.handback["requests"] += 1
@@ -1022,23 +1034,44 @@ class Companion:
         if not math.isfinite(self._handback_since_s):  # asked for before the clock ran
             self._handback_since_s = self._handback_sent_s = now
         disarm = self.handback["mode"] == "DISARMED"
-        if not self.armed or (not disarm and not self.flavour.is_ours(self.mode)):
+        if not self.armed or not self.flavour.is_ours(self.mode):
+            # disarmed; or out of our mode: the hand-back's, or the pilot's or a failsafe's
+            # (theirs: a disarm is not asked for under the pilot either)
             self.handback["confirmed"] = True
             self.handback["mode_after"] = "DISARMED" if not self.armed else self.flavour.mode_name(self.mode)
         elif now - self._handback_since_s >= self.HANDBACK_CONFIRM_S - 1e-9:
-            self.handback["confirmed"] = False
-            what = "disarm" if disarm else self.handback["mode"]
-            self._say(mavlink.MAV_SEVERITY_CRITICAL, f"Companion: {what} not taken: take over")
+            if disarm:  # refused on the deck: the autopilot's LAND disarms on its own detector
+                self._say(mavlink.MAV_SEVERITY_WARNING, "Companion: disarm not taken: handing to LAND")
+                self._hand_to(self.flavour.local_name("LAND"), now)
+                return
+            self.give_up_handback()
         elif now - self._handback_sent_s >= self.HANDBACK_RETRY_S - 1e-9:
             self._request_handback(now)
 
+    def give_up_handback(self) -> None:
+        """No more asking (the hand-back's time, or the process's, is up): the pilot is told."""
+        if self.handing_back:
+            assert self.handback is not None
+            self.handback["confirmed"] = False
+            self._say(mavlink.MAV_SEVERITY_CRITICAL, f"Companion: {self.handback['mode']} not taken: take over")
+
     def time_out(self, reason: str) -> None:
-        """The process's own time limit: handed back (:meth:`_hand_to`) if it was commanding."""
+        """The process's own time limit, by phase: an approach or a landing aborts (a
+        climb-out near the deck, then the hand-back); a climb-out runs on to its own end; a
+        touchdown is handed to LAND; a takeoff is given up (disarmed on the deck); before any
+        of them, nothing was commanded."""
         now = self.clock.now(self._mono)
-        if self.commanding and self.guided_armed():
-            self._hand_back(now, reason)
-        else:
+        phase = self.supervisor.phase
+        if not (math.isfinite(now) and self.guided_armed()) or phase == Phase.GATES:
             self._finish("aborted", reason)
+        elif phase == Phase.TAKEOFF:
+            height = self._height_over_last_fix()
+            self._give_up_takeoff(now, reason, height if math.isfinite(height) else 0.0)
+        elif phase == Phase.TOUCHDOWN:
+            self._hand_to(self.flavour.local_name("LAND"), now)
+            self._finish("aborted", reason)
+        elif phase != Phase.CLIMB_OUT:
+            self._abort(now, reason)
 
     def _height_over_last_fix(self) -> float:
         """The vehicle's height over the pad's last beacon fix (inf without either)."""

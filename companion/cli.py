@@ -34,7 +34,7 @@ from vsqp_common.config import strict_from_dict
 from vsqp_common.files import write_json_atomic
 from vsqp_common.signing import counters, read_key_file
 
-HANDBACK_WALL_S = 5.0  # wall seconds past --timeout for the hand-back it ends in to be shown
+HANDBACK_WALL_S = 12.0  # vehicle seconds past --timeout: a climb-out (6 s) and the hand-back's confirmation (3 s)
 
 
 def plot_landing(trajectory: list[tuple[float, float, float]], summary: dict, path: Path) -> None:
@@ -137,11 +137,17 @@ def run(
     last_status = 0.0
     try:
         link.heartbeat()
+        timed_out = False
         while comp.outcome is None or comp.handing_back:  # then until the hand-back is shown
             mono = time.monotonic()
-            if mono - start > wall_timeout_s and comp.outcome is None:
-                comp.time_out(f"no result after {wall_timeout_s:.0f} s")  # handed back if commanding
-            if mono - start > wall_timeout_s + HANDBACK_WALL_S:
+            if mono - start > wall_timeout_s and not timed_out:
+                timed_out = True
+                comp.time_out(f"no result after {wall_timeout_s:.0f} s")  # a climb-out, a hand-back
+            # time for a climb-out and its hand-back, however slow the vehicle's clock
+            if timed_out and mono - start > wall_timeout_s + HANDBACK_WALL_S / min(comp.clock.speedup, 1.0):
+                if comp.outcome is None:
+                    comp._finish("aborted", f"no result after {wall_timeout_s:.0f} s")
+                comp.give_up_handback()
                 break
             for msg, read_mono in link.poll():
                 comp.on_message(msg, read_mono)

@@ -1239,8 +1239,10 @@ def test_a_takeoff_given_up_in_the_air_climbs_clear_rather_than_disarm():
     world.mode, world.armed = GUIDED, True
     world.landed_state = mavlink.MAV_LANDED_STATE_IN_AIR
     world.veh[0] = np.array([0.0, 0.0, -0.2])  # under the 0.3 m that counts as taken
-    world.run(Companion.TAKEOFF_MAX_S + 2.0)
-    assert comp.outcome is not None or comp.supervisor.phase == Phase.CLIMB_OUT
+    while comp.supervisor.phase == Phase.TAKEOFF and world.t < Companion.TAKEOFF_MAX_S + 5.0:
+        world.step()
+    assert comp.supervisor.phase == Phase.CLIMB_OUT and comp.outcome is None  # 0.2 m over a deck: climb clear
+    assert out.velocities and out.velocities[-1][1][2] < 0  # up
     assert not [p for p in sent(out, mavlink.MAV_CMD_COMPONENT_ARM_DISARM) if p[0] == 0]
 
 
@@ -1419,3 +1421,53 @@ def test_scaled_imu_is_not_flown_on_while_highres_imu_comes():
     acc = comp.vehicle.acc.copy()
     world.feed(Msg("SCALED_IMU", time_boot_ms=int(world.t * 1000), xacc=500, yacc=0, zacc=-1000))
     assert np.array_equal(comp.vehicle.acc, acc)
+
+
+def test_a_refused_disarm_on_the_deck_falls_back_to_land_and_the_pilot_is_not_disarmed():
+    """The disarm after a landed-state touchdown refused for HANDBACK_CONFIRM_S: handed to
+    LAND (it disarms on its own detector). And a DISARMED hand-back ends, with no more
+    disarms, once the pilot has the vehicle in another mode."""
+    for pilot in (False, True):
+        comp, out = make(approach_height_m=1.0)
+        world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+        world.start()
+        world.run(3.0)
+        world.veh[0], world.veh[1] = np.zeros(3), np.zeros(3)
+        world.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
+        world.run(1.0)
+        assert comp.outcome == "landed" and comp.handback["mode"] == "DISARMED"
+        requests = comp.summary()["disarm"]["requests"]
+        if pilot:
+            world.mode = COPTER_MODES["LOITER"]
+            world.run(1.1)
+            n = len(out.commands)
+            world.run(2.0)
+            assert not comp.handing_back and len(out.commands) == n and not out.modes
+            assert comp.handback["mode_after"] == "LOITER"
+        else:
+            world.run(Companion.HANDBACK_CONFIRM_S + 0.2)
+            assert comp.handback["mode"] == "LAND" and out.modes[-1] == COPTER_MODES["LAND"]
+        assert comp.summary()["disarm"]["requests"] == requests  # the touchdown's count, not the hand-back's
+
+
+def test_the_time_limit_by_phase():
+    """The process's time limit: in the gates, nothing sent; near the deck, a climb-out
+    first (as an abort there); on the deck mid-touchdown, LAND."""
+    comp, out = make()
+    World(comp).start()
+    comp.time_out("no result")
+    assert comp.outcome == "aborted" and not out.modes and comp.handback is None
+    comp, out, world = descending()
+    world.veh[0] = np.array([0.0, 0.0, -1.0])  # 1 m over the pad
+    world.run(0.3)
+    comp.time_out("no result")
+    assert comp.supervisor.phase == Phase.CLIMB_OUT and comp.outcome is None
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+    world.run(3.0)
+    world.veh[0], world.veh[1] = np.zeros(3), np.zeros(3)
+    world.run(0.2)
+    assert comp.supervisor.phase == Phase.TOUCHDOWN
+    comp.time_out("no result")
+    assert comp.outcome == "aborted" and comp.handback["mode"] == "LAND" and out.modes[-1] == COPTER_MODES["LAND"]

@@ -171,6 +171,7 @@ def test_the_process_time_limit_hands_the_vehicle_back(flight):
     f = flight(("--speedup", "2", "--ship", "paper", "--seed", "3"), ("--guidance", "pid-rel", "--timeout", "9"))
     rc, s, out = f.finish()
     assert s["outcome"] == "aborted" and "no result after 9 s" in s["reason"], (s, out)
+    assert s["handback"] is not None, (s, out)  # None: timed out before it was commanding (gates too slow)
     assert s["handback"]["mode"] == "LOITER" and s["handback"]["confirmed"] is True, s["handback"]
     assert s["handback"]["mode_after"] == "LOITER"
 
