@@ -1287,15 +1287,22 @@ def test_home_position_is_not_the_origin():
     assert comp.ship.origin is not None and "origin" in comp.seen
 
 
-def test_a_touchdown_confirmed_by_the_landed_state_is_disarmed():
-    """The disarms sent before the land detector fired were refused; once the autopilot says
-    landed, one more is sent (a Copter left armed in GUIDED idles on the deck)."""
+def down_on_the_pad():
+    """A landing 1 m over a still pad, then the vehicle on it: the touchdown under way."""
     comp, out = make(approach_height_m=1.0)
     world = World(comp, veh_pos=(0.0, 0.0, -1.0))
     world.start()
     world.run(3.0)
     world.veh[0], world.veh[1] = np.zeros(3), np.zeros(3)
     world.run(0.2)
+    assert comp.supervisor.phase == Phase.TOUCHDOWN
+    return comp, out, world
+
+
+def test_a_touchdown_confirmed_by_the_landed_state_is_disarmed():
+    """The disarms sent before the land detector fired were refused; once the autopilot says
+    landed, one more is sent (a Copter left armed in GUIDED idles on the deck)."""
+    comp, out, world = down_on_the_pad()
     world.run(Companion.SETTLE_S + 0.2)
     assert comp.supervisor.phase == Phase.TOUCHDOWN and comp.outcome is None
     before = len(sent(out, mavlink.MAV_CMD_COMPONENT_ARM_DISARM))
@@ -1428,11 +1435,7 @@ def test_a_refused_disarm_on_the_deck_falls_back_to_land_and_the_pilot_is_not_di
     LAND (it disarms on its own detector). And a DISARMED hand-back ends, with no more
     disarms, once the pilot has the vehicle in another mode."""
     for pilot in (False, True):
-        comp, out = make(approach_height_m=1.0)
-        world = World(comp, veh_pos=(0.0, 0.0, -1.0))
-        world.start()
-        world.run(3.0)
-        world.veh[0], world.veh[1] = np.zeros(3), np.zeros(3)
+        comp, out, world = down_on_the_pad()
         world.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
         world.run(1.0)
         assert comp.outcome == "landed" and comp.handback["mode"] == "DISARMED"
@@ -1462,12 +1465,6 @@ def test_the_time_limit_by_phase():
     world.run(0.3)
     comp.time_out("no result")
     assert comp.supervisor.phase == Phase.CLIMB_OUT and comp.outcome is None
-    comp, out = make(approach_height_m=1.0)
-    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
-    world.start()
-    world.run(3.0)
-    world.veh[0], world.veh[1] = np.zeros(3), np.zeros(3)
-    world.run(0.2)
-    assert comp.supervisor.phase == Phase.TOUCHDOWN
+    comp, out, world = down_on_the_pad()
     comp.time_out("no result")
     assert comp.outcome == "aborted" and comp.handback["mode"] == "LAND" and out.modes[-1] == COPTER_MODES["LAND"]
