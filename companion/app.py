@@ -649,8 +649,7 @@ class Companion:
         if phase == Phase.TOUCHDOWN:
             confirmed = self.confirmation() is not None
             if not confirmed and not self.guided_armed():  # armed, and the pilot took it: hands off
-                self.supervisor.events["mode_lost"] += 1
-                self._finish("aborted", f"vehicle left {self.flavour.ours} during the touchdown: stopped commanding")
+                self._taken_by_pilot(f"vehicle left {self.flavour.ours} during the touchdown")
                 return
             if not confirmed:
                 self._press(now)
@@ -876,6 +875,13 @@ class Companion:
             self._engage_sent_s = now
             self.out.set_mode(*self.flavour.mode_command(ours))
 
+    def _taken_by_pilot(self, what: str) -> None:
+        """The vehicle left our mode, or was disarmed, in a phase the supervisor does not judge
+        so (the touchdown, the takeoff once engaged): hands off at once."""
+        self.supervisor.events["mode_lost"] += 1
+        self.commanding = False
+        self._finish("aborted", f"{what}: stopped commanding")
+
     TAKEOFF_RETRY_S = 1.0  # vehicle seconds between requests (mode and arm; then the takeoff)
     TAKEOFF_CLIMB_M = 0.3  # the vehicle has left the deck: the takeoff was taken
     TAKEOFF_MAX_S = 30.0  # vehicle seconds from the gates to the approach height, or abort
@@ -889,9 +895,7 @@ class Companion:
         ours = self.flavour.ours
         height = float(k.pad_pos_ned_m[0, 2] - k.vehicle_pos_ned_m[0, 2])
         if not self.guided_armed() and self._takeoff_engaged:
-            self.supervisor.events["mode_lost"] += 1
-            self.commanding = False
-            self._finish("aborted", f"vehicle left {ours} or disarmed during the takeoff: stopped commanding")
+            self._taken_by_pilot(f"vehicle left {ours} or disarmed during the takeoff")
             return
         if now - self.supervisor.phase_since_s > self.TAKEOFF_MAX_S:
             self._give_up_takeoff(now, f"takeoff not taken in {self.TAKEOFF_MAX_S:.0f} s", height)
@@ -923,15 +927,15 @@ class Companion:
     def _give_up_takeoff(self, now: float, reason: str, height_m: float) -> None:
         """A takeoff that did not get there: on the deck, stopped and disarmed (not left
         idling there); in the air, an abort (a climb-out near the deck, then the hand-back)."""
-        if not self.guided_armed():  # never ours (or no longer): nothing to hand back or disarm
-            self.commanding = False
-            self._finish("aborted", reason)
-        elif not self._on_the_deck(height_m):
+        if self.guided_armed() and not self._on_the_deck(height_m):
             self._abort(now, reason)
-        else:
-            self.commanding = False
-            self._hand_to("DISARMED", now)
-            self._finish("aborted", f"{reason}: stopped, disarm asked")
+            return
+        self.commanding = False
+        if not self.guided_armed():  # never ours (or no longer): nothing to hand back or disarm
+            self._finish("aborted", reason)
+            return
+        self._hand_to("DISARMED", now)
+        self._finish("aborted", f"{reason}: stopped, disarm asked")
 
     def _approach_tick(self, now: float, k: Kinematics, rel: np.ndarray) -> None:
         target = Kinematics(

@@ -104,9 +104,8 @@ class MavlinkLink:
                 break
             if msg.get_type() == "BAD_DATA":
                 continue
-            mono = time.monotonic()
-            out.append((msg, mono))
-            self._log(msg.get_msgbuf(), time.time())
+            out.append((msg, time.monotonic()))
+            self._log(msg.get_msgbuf())  # stamped now too
         return out
 
     def _send(self, msg) -> None:
@@ -116,10 +115,9 @@ class MavlinkLink:
             return
         self._log(msg.get_msgbuf())
 
-    def _log(self, buf, wall_s: float | None = None) -> None:
+    def _log(self, buf) -> None:
         if self.tlog is not None and buf:
-            stamp = time.time() if wall_s is None else wall_s
-            self.tlog.write(struct.pack(">Q", int(stamp * 1e6)) + bytes(buf))
+            self.tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + bytes(buf))
             self.tlog.flush()
 
     # --- Outbox ---------------------------------------------------------------------

@@ -86,15 +86,13 @@ def origin_msg(mtype, north_deg=0.0):
     )
 
 
+def other_heartbeat(mav_type, autopilot, sysid=1, compid=1):
+    """A HEARTBEAT of something that is not the vehicle's autopilot (no mode, not armed)."""
+    return Msg("HEARTBEAT", sysid=sysid, compid=compid, type=mav_type, autopilot=autopilot, base_mode=0, custom_mode=0)
+
+
 def ship_heartbeat():
-    return Msg(
-        "HEARTBEAT",
-        sysid=17,
-        type=mavlink.MAV_TYPE_SURFACE_BOAT,
-        autopilot=mavlink.MAV_AUTOPILOT_GENERIC,
-        base_mode=0,
-        custom_mode=0,
-    )
+    return other_heartbeat(mavlink.MAV_TYPE_SURFACE_BOAT, mavlink.MAV_AUTOPILOT_GENERIC, sysid=17)
 
 
 def vehicle_msgs(t_s, pos, vel, acc, imu="HIGHRES_IMU"):
@@ -1319,7 +1317,7 @@ def test_a_touchdown_confirmed_by_the_landed_state_is_disarmed():
 
 
 def test_another_component_of_the_vehicles_system_is_not_the_autopilot():
-    """A gimbal on the vehicle's system (component 154) stamps its messages on a boot clock
+    """A gimbal on the vehicle's system (MAV_COMP_ID_GIMBAL) stamps its messages on a boot clock
     of its own: counted foreign and ignored, never read as the autopilot rebooting, and the
     autopilot's own state goes on being taken."""
     comp, out = make()
@@ -1327,18 +1325,10 @@ def test_another_component_of_the_vehicles_system_is_not_the_autopilot():
     world.start()
     world.run(3.0)
     rejected, seen = comp.counts["rejected"], comp.seen["LOCAL_POSITION_NED"]
+    gimbal = mavlink.MAV_COMP_ID_GIMBAL
     for i in range(30):
-        world.feed(Msg("ATTITUDE", compid=154, time_boot_ms=500_000 + 100 * i, roll=0.5, pitch=0.0, yaw=1.0))
-        world.feed(
-            Msg(
-                "HEARTBEAT",
-                compid=154,
-                type=mavlink.MAV_TYPE_GIMBAL,
-                autopilot=mavlink.MAV_AUTOPILOT_INVALID,
-                base_mode=0,
-                custom_mode=0,
-            )
-        )
+        world.feed(Msg("ATTITUDE", compid=gimbal, time_boot_ms=500_000 + 100 * i, roll=0.5, pitch=0.0, yaw=1.0))
+        world.feed(other_heartbeat(mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_AUTOPILOT_INVALID, compid=gimbal))
     world.run(1.0)
     assert comp.counts["foreign"] >= 60 and comp.counts["rejected"] == rejected
     assert comp.seen["LOCAL_POSITION_NED"] > seen and comp.outcome is None
