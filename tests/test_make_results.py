@@ -47,3 +47,22 @@ def test_training_cost_comes_from_the_run_folders_or_else_their_record(tmp_path)
     assert "--resume runs/old/model.zip" in stages[1]["command"]
     written = json.loads(record.read_text())  # the folder's figures join the record
     assert [r["run"] for r in written] == ["runs/old", str(new)] and "from_record" not in written[1]
+
+
+def test_a_success_rate_comes_with_its_wilson_interval():
+    from tools.make_results import success_interval, table, target_table
+
+    def summary(landed, n):
+        stats = {"min": 0.1, "max": 0.2, "mean": 0.15, "std": 0.01, "median": 0.15}
+        outcomes = {"landed": landed, "crashed": n - landed}
+        return {"episodes": n, "outcomes": outcomes, "success_rate": landed / n if n else 0.0} | {
+            k: stats for k in ("v_dz", "v_rel_z", "d_xy", "ttc")
+        }
+
+    assert success_interval(summary(197, 200)) == "95.7-99.5 %"  # 98.5 %: 99 % inside it
+    assert success_interval(summary(174, 200)) == "81.6-91.0 %"
+    assert success_interval(summary(200, 200)) == "98.1-100.0 %"
+    assert success_interval(summary(0, 0)) == "-"
+    assert "| ppo | 98.5 % | 95.7-99.5 % | landed 197, crashed 3 |" in table({"ppo": summary(197, 200)})
+    rows = target_table({"paper": {"ppo": summary(197, 200), "pid-rel": summary(150, 200)}})
+    assert "| `paper` | success >= 99 % | 98.5 % (95.7-99.5 %) | **missed** |" in rows

@@ -270,8 +270,10 @@ def test_config_errors_name_the_key_and_file(tmp_path, capsys):
 def test_shipped_configs_load():
     from pathlib import Path
 
+    from training.chain import is_chain_file, load_chain
+
     for path in Path("training/configs").glob("*.yaml"):
-        train.load_train_config(path)
+        load_chain(path) if is_chain_file(path) else train.load_train_config(path)
     for path in Path("training/studies").glob("*.yaml"):
         study.load_study(path)
 
@@ -444,3 +446,86 @@ def test_a_warm_start_with_resume_is_refused_before_anything_is_loaded(tmp_path,
     args = ["--config", str(cfg), "--out", str(tmp_path / "r"), "--resume", str(tmp_path / "none.zip"), "--no-progress"]
     assert train.main(args) == 2
     assert "cannot resume" in capsys.readouterr().err
+
+
+def _tiny_chain(root, evaluate_stages=False):
+    """A chain of two tiny configs: a fresh run, then a fine-tune of its policy file."""
+    first = {**TINY, "run": {**TINY["run"], "stages": []}}
+    second = {**TINY, "run": {**TINY["run"], "total_timesteps": 512, "stages": [], "critic_warmup_steps": 512}}
+    (root / "one.yaml").write_text(yaml.safe_dump(first))
+    (root / "two.yaml").write_text(yaml.safe_dump(second))
+    chain = root / "tiny.chain.yaml"
+    chain.write_text(yaml.safe_dump({"chain": ["one.yaml", "two.yaml"], "evaluate_stages": evaluate_stages}))
+    return chain
+
+
+def test_a_chain_trains_its_stages_as_the_separate_commands_do(tmp_path, capsys):
+    """One command for the stages of a recipe: each resumes from the policy file of the one
+    before, so it gives the very file the separate commands give; only the last stage is
+    evaluated; chain.json records the stages and the wall time; run again, the finished
+    stages are kept and only a changed one trains."""
+    chain = _tiny_chain(tmp_path)
+    out = tmp_path / "chained"
+    assert train.main(["--config", str(chain), "--out", str(out), "--no-progress"]) == 0
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert train.main(["--config", str(tmp_path / "one.yaml"), "--out", str(a), "--no-progress"]) == 0
+    argv = ["--config", str(tmp_path / "two.yaml"), "--out", str(b), "--resume", str(a / "policy.npz"), "--no-progress"]
+    assert train.main(argv) == 0
+    for wa, wb in zip(load_policy(out / "policy.npz").weights, load_policy(b / "policy.npz").weights, strict=True):
+        np.testing.assert_array_equal(wa, wb)
+    record = json.loads((out / "chain.json").read_text())
+    assert [s["out"] for s in record["stages"]] == [str(out / "one"), str(out / "two")]
+    assert record["stages"][1]["resume"] == str(out / "one" / "policy.npz")
+    assert record["wall_s"] > sum(s["train_wall_s"] for s in record["stages"])
+    assert record["steps"] == sum(s["steps_this_run"] for s in record["stages"]) >= 1024 + 512 + 512
+    assert json.loads((out / "one" / "eval.json").read_text())["evaluations"] == []  # trained on, not shipped
+    last = json.loads((out / "eval.json").read_text())
+    assert last["evaluations"][0]["episodes"] == 4 and last == json.loads((out / "two" / "eval.json").read_text())
+    capsys.readouterr()
+    before = (out / "two" / "policy.npz").stat().st_mtime_ns
+    assert train.main(["--config", str(chain), "--out", str(out), "--no-progress"]) == 0
+    said = capsys.readouterr().out
+    assert said.count("finished before") == 2 and "2 stage(s) kept" in said
+    assert (out / "two" / "policy.npz").stat().st_mtime_ns == before
+    two = yaml.safe_load((tmp_path / "two.yaml").read_text())
+    two["run"]["seed"] = 4
+    (tmp_path / "two.yaml").write_text(yaml.safe_dump(two))
+    assert train.main(["--config", str(chain), "--out", str(out), "--no-progress"]) == 0
+    said = capsys.readouterr().out
+    assert said.count("finished before") == 1 and "1 stage(s) kept" in said
+    assert json.loads((out / "chain.json").read_text())["stages"][1]["kept"] is False
+
+
+def test_a_bad_chain_is_refused_before_anything_trains(tmp_path, capsys):
+    chain = _tiny_chain(tmp_path)
+    out = tmp_path / "r"
+
+    def refused(data, *extra):
+        chain.write_text(yaml.safe_dump(data))
+        assert train.main(["--config", str(chain), "--out", str(out), "--no-progress", *extra]) == 2
+        return capsys.readouterr().err
+
+    good = {"chain": ["one.yaml", "two.yaml"]}
+    assert "unknown key(s): stages" in refused({**good, "stages": 2})
+    assert "gone.yaml: no such file" in refused({"chain": ["one.yaml", "gone.yaml"]})
+    assert "non-empty list" in refused({"chain": []})
+    assert "evaluate_stages: expected true or false" in refused({**good, "evaluate_stages": "yes"})
+    assert "own config name" in refused({"chain": ["one.yaml", "one.yaml"]})
+    assert "--resume applies to one config" in refused(good, "--resume", str(tmp_path / "x.npz"))
+    two = yaml.safe_load((tmp_path / "two.yaml").read_text())
+    (tmp_path / "two.yaml").write_text(yaml.safe_dump({**two, "env": {**two["env"], "reward": {"k9": 1}}}))
+    err = refused(good)
+    assert "two.yaml" in err and "k9" in err
+    (tmp_path / "two.yaml").write_text(yaml.safe_dump({**two, "run": {**two["run"], "warm_start": "pid-rel"}}))
+    assert "two.yaml: run.warm_start starts a fresh actor" in refused(good)
+    assert not out.exists()  # nothing trained, nothing written
+
+
+def test_the_shipped_chain_is_the_recipe_of_the_shipped_policy():
+    from pathlib import Path
+
+    from training.chain import load_chain
+
+    chain = load_chain("training/configs/shipped.chain.yaml")
+    assert [p.name for p, _ in chain.stages] == ["crest.yaml", "crest_tune.yaml", "crest_contact.yaml"]
+    assert Path("training/configs/crest_contact.yaml").read_text().count("shipped default policy") == 1

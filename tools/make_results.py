@@ -40,6 +40,18 @@ def fmt(x) -> str:
     return "-" if x is None else f"{x:.4f}"
 
 
+def success_interval(s: dict) -> str:
+    """The success rate's 95 % Wilson interval over the summary's episodes, in percent: 200
+    episodes tell 87 % from 93 % but not 98.5 % from 99 %."""
+    from scipy.stats import binomtest
+
+    n = s["episodes"]
+    if not n:
+        return "-"
+    ci = binomtest(s["outcomes"]["landed"], n).proportion_ci(0.95, method="wilson")
+    return f"{100 * ci.low:.1f}-{100 * ci.high:.1f} %"
+
+
 def table(summaries: dict[str, dict]) -> list[str]:
     lines = ["| label | min | max | mean | std | median |", "|---|---:|---:|---:|---:|---:|"]
     for key, name in METRIC_ROWS:
@@ -50,16 +62,17 @@ def table(summaries: dict[str, dict]) -> list[str]:
                 f"{fmt(st['std'])} | {fmt(st['median'])} |"
             )
     lines.append("")
-    lines.append("| guidance | success | outcomes |")
-    lines.append("|---|---:|---|")
+    lines.append("| guidance | success | its 95 % interval | outcomes |")
+    lines.append("|---|---:|---:|---|")
     for g, s in summaries.items():
         outcomes = ", ".join(f"{k} {v}" for k, v in s["outcomes"].items() if v)
-        lines.append(f"| {g} | {100 * s['success_rate']:.1f} % | {outcomes} |")
+        lines.append(f"| {g} | {100 * s['success_rate']:.1f} % | {success_interval(s)} | {outcomes} |")
     return lines
 
 
-def target_table(all_summaries: dict[str, dict]) -> list[str]:
-    """The issue's targets for ppo, measured here: met or missed, with the figure."""
+def target_table(all_summaries: dict[str, dict], stages: list[dict] = ()) -> list[str]:
+    """The issue's targets for ppo, measured here: met or missed, with the figure; with the
+    shipped file's training ``stages`` (:func:`training_stages`), its cost from scratch too."""
     rows = ["| scenario | target | measured (ppo) | |", "|---|---|---:|---|"]
 
     def row(scenario, what, value, ok):
@@ -68,15 +81,25 @@ def target_table(all_summaries: dict[str, dict]) -> list[str]:
     for scenario, s in all_summaries.items():
         ppo, pid = s["ppo"], s["pid-rel"]
         if scenario.startswith("seastate"):
-            row(scenario, "success >= 95 %", f"{100 * ppo['success_rate']:.1f} %", ppo["success_rate"] >= 0.95)
+            rate = f"{100 * ppo['success_rate']:.1f} % ({success_interval(ppo)})"
+            row(scenario, "success >= 95 %", rate, ppo["success_rate"] >= 0.95)
             ratio = (pid["v_rel_z"]["mean"] or 0) / (ppo["v_rel_z"]["mean"] or float("inf"))
             row(scenario, "mean v_rel_z 3x lower than pid-rel", f"{ratio:.2f}x", ratio >= 3.0)
             continue
-        row(scenario, "success >= 99 %", f"{100 * ppo['success_rate']:.1f} %", ppo["success_rate"] >= 0.99)
+        rate = f"{100 * ppo['success_rate']:.1f} % ({success_interval(ppo)})"
+        row(scenario, "success >= 99 %", rate, ppo["success_rate"] >= 0.99)
         row(scenario, "mean v_dz <= 0.05 m/s", fmt(ppo["v_dz"]["mean"]), (ppo["v_dz"]["mean"] or 9) <= 0.05)
         row(scenario, "max v_dz <= 0.15 m/s", fmt(ppo["v_dz"]["max"]), (ppo["v_dz"]["max"] or 9) <= 0.15)
         row(scenario, "mean d_xy <= 0.05 m", fmt(ppo["d_xy"]["mean"]), (ppo["d_xy"]["mean"] or 9) <= 0.05)
         row(scenario, "mean ttc <= 15 s", fmt(ppo["ttc"]["mean"]), (ppo["ttc"]["mean"] or 99) <= 15)
+    if stages:
+        wall = sum(r["wall_s"] for r in stages)
+        row(
+            "training",
+            "the shipped file from scratch in <= 15 min",
+            f"{wall / 60:.1f} min of training",
+            wall <= 15 * 60,
+        )
     return rows
 
 
@@ -151,7 +174,7 @@ def _command(run: Path) -> str:
     except OSError:
         return f"(no command.txt in {run})"
     words = command.split()
-    if "--out" in words[:-1] and Path(words[words.index("--out") + 1]) != run:
+    if "--out" in words[:-1] and Path(words[words.index("--out") + 1]).resolve() != run.resolve():
         return f"`{command}` (its output since renamed {run})"
     return f"`{command}`"
 
@@ -166,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         "--train-run",
         type=Path,
         nargs="+",
-        default=[Path("runs/crest"), Path("runs/crest_tune"), Path("runs/crest_contact")],
+        # the shipped file's runs, from scratch at its commit, alone (docs/training_log.md, 2026-12-17, eighth session)
+        default=[Path("runs/s22/repro68") / name for name in ("crest", "crest_tune", "crest_contact")],
         help="the training run directories of the policy, in order (their costs add up)",
     )
     p.add_argument("--out", type=Path, default=Path("docs"))
@@ -256,9 +280,11 @@ def main(argv: list[str] | None = None) -> int:
             f"({parts}; run directories {', '.join(r['run'] for r in stages)}). "
             "Reproduce from scratch, in order: "
             + "; then ".join(r["command"] for r in stages)
-            + ". The shipped file is the last run's `policy.npz`. Code newer than the runs can give another "
-            "file from the same commands: since the crest fit's rewrite these give a sibling of the shipped "
-            'file, not the file (docs/training_log.md, "The shipped recipe run again on the faster fit").',
+            + ". The shipped file is the last run's `policy.npz`, trimmed (`python -m training.trim`). The runs "
+            "were made at the commit that docs/training_log.md names for the shipped file; at this commit "
+            "`vsqp-train --config training/configs/shipped.chain.yaml` runs the same recipe in one command. "
+            "Since the crest fit's rewrite it gives a sibling of the shipped file, not the file "
+            '(docs/training_log.md, "The shipped recipe run again on the faster fit").',
         ]
         if recorded:
             lines += [
@@ -328,7 +354,12 @@ def main(argv: list[str] | None = None) -> int:
             lines += ["", f"![study {study_dir.name}](results/study_{study_dir.name}.png)"]
     lines[3:3] = (
         ["", "## Against the targets", ""]
-        + target_table(all_summaries)
+        + target_table(all_summaries, stages)
+        + [
+            "",
+            "A success rate comes with its 95 % Wilson interval over the episodes (scipy's `binomtest`); "
+            "the verdict is on the rate itself.",
+        ]
         + ["", "What was tried to get there, and what each attempt gave: [training_log.md](training_log.md).", ""]
     )
     (args.out / "results.json").write_text(json.dumps(all_summaries, indent=2))

@@ -2,6 +2,10 @@
 
     vsqp-train --config training/configs/final.yaml [--out runs/final] [--resume CKPT]
                [--total-timesteps N] [--seed K]
+    vsqp-train --config training/configs/shipped.chain.yaml [--out runs/shipped] [--seed K]
+
+A chain file lists configs trained one after the other, each resuming from the policy file
+of the one before (:mod:`training.chain`): the shipped policy's recipe in one command.
 
 The YAML holds three blocks, each a typed dataclass with defaults; unknown keys are
 rejected naming the key and the file:
@@ -272,7 +276,7 @@ def evaluate_policy_file(policy_path: Path, cfg: TrainConfig) -> list[dict[str, 
     from training.evaluate import run_episodes, scenario_config, summarise
 
     out = []
-    for scenario in cfg.run.eval_scenarios:
+    for scenario in cfg.run.eval_scenarios if cfg.run.eval_episodes else ():  # 0: not evaluated (a chain's inner stage)
         env = scenario_config(scenario, cfg.env.without_faults())
         infos, _ = run_episodes(f"ppo:{policy_path}", env, cfg.run.eval_episodes, cfg.run.eval_seed)
         out.append(summarise(infos, guidance=f"ppo:{policy_path}", scenario=scenario, seed=cfg.run.eval_seed))
@@ -657,13 +661,20 @@ def run(
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="vsqp-train", description=__doc__.splitlines()[0])
-    parser.add_argument("--config", type=Path, required=True, help="YAML with env, ppo, run blocks")
+    parser.add_argument(
+        "--config", type=Path, required=True, help="YAML with env, ppo, run blocks, or a chain of such files"
+    )
     parser.add_argument("--out", type=Path, help="run directory (default runs/<config name>)")
     parser.add_argument("--resume", type=Path, help="checkpoint model zip, or a policy file (.npz), to continue from")
     parser.add_argument("--total-timesteps", type=int, help="override run.total_timesteps")
     parser.add_argument("--seed", type=int, help="override run.seed")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    command = shlex.join(["vsqp-train", *(argv if argv is not None else sys.argv[1:])])
+    from training.chain import is_chain_file
+
+    if is_chain_file(args.config):
+        return _main_chain(args, command)
     try:
         cfg = load_train_config(args.config)
         overrides = {k: v for k, v in (("total_timesteps", args.total_timesteps), ("seed", args.seed)) if v is not None}
@@ -679,9 +690,26 @@ def main(argv: list[str] | None = None) -> int:
         except ConfigError as exc:
             print(f"vsqp-train: {exc}", file=sys.stderr)
             return 2
-    command = shlex.join(["vsqp-train", *(argv if argv is not None else sys.argv[1:])])
     try:
         run(cfg, out, resume=args.resume, progress_bar=not args.no_progress, command=command)
+    except ConfigError as exc:
+        print(f"vsqp-train: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _main_chain(args: argparse.Namespace, command: str) -> int:
+    """``--config`` names a chain (:mod:`training.chain`): its stages in one run."""
+    from training.chain import load_chain, run_chain
+
+    one_config = (("--resume", args.resume), ("--total-timesteps", args.total_timesteps))
+    refused = [flag for flag, value in one_config if value is not None]
+    if refused:
+        print(f"vsqp-train: {args.config} is a chain: {', '.join(refused)} applies to one config", file=sys.stderr)
+        return 2
+    try:
+        chain = load_chain(args.config, seed=args.seed)
+        run_chain(chain, args.out or Path("runs") / args.config.name.split(".")[0], not args.no_progress, command)
     except ConfigError as exc:
         print(f"vsqp-train: {exc}", file=sys.stderr)
         return 2
