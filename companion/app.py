@@ -64,6 +64,7 @@ class Outbox(Protocol):
     def setpoint(self, accel_ned_m_s2: np.ndarray, time_boot_ms: int) -> None: ...
     def velocity(self, vel_ned_m_s: np.ndarray, time_boot_ms: int) -> None: ...
     def param_set(self, name: str, value: float) -> None: ...
+    def param_read(self, name: str) -> None: ...
     def timesync(self, ts1: int) -> None: ...
     def command(self, command: int, *params: float) -> None: ...
     def set_mode(self, base_mode: float, custom_mode: float, custom_sub_mode: float = 0.0) -> None: ...
@@ -217,6 +218,10 @@ class Companion:
         self.guid_timeout_confirmed: float | None = None  # the autopilot's echo of our GUID_TIMEOUT
         self._guid_timeout_sent_mono = -math.inf
         self._guid_timeout_tries = 0
+        self.guid_timeout_before: float | None = None  # its value before ours: put back at the end
+        self._guid_timeout_read_mono: float | None = None  # when it was asked for (None: not yet)
+        self.restore: dict[str, Any] | None = None  # putting it back: {param, value, requests, confirmed}
+        self._restore_since_mono = self._restore_sent_mono = -math.inf
         self.round_trip = RoundTrip()
         self._timesync_sent_mono = -math.inf
         self.touchdown: Touchdown | None = None
@@ -341,10 +346,18 @@ class Companion:
             and msg.param_id == self.flavour.timeout_param
             and self.setpoint_timeout_s() is not None
         ):
-            if math.isfinite(msg.param_value) and abs(msg.param_value - self.setpoint_timeout_s()) < 1e-3:
+            value = float(msg.param_value)
+            asked = self._guid_timeout_read_mono is not None and self._guid_timeout_tries == 0  # read, not yet set
+            if asked and self.guid_timeout_before is None and 0.0 <= value <= self.TIMEOUT_PARAM_MAX_S:
+                self.guid_timeout_before = value  # the value to put back (never a garbage one)
+                self.log(f"companion: autopilot {msg.param_id} was {value:.2f} s")
+            if math.isfinite(value) and abs(value - self.setpoint_timeout_s()) < 1e-3:
                 if self.guid_timeout_confirmed is None:
-                    self.log(f"companion: autopilot {msg.param_id} = {msg.param_value:.2f} s")
-                self.guid_timeout_confirmed = float(msg.param_value)
+                    self.log(f"companion: autopilot {msg.param_id} = {value:.2f} s")
+                self.guid_timeout_confirmed = value
+            if self.restoring and abs(value - self.restore["value"]) < 1e-3:
+                self.restore["confirmed"] = True
+                self.log(f"companion: autopilot {msg.param_id} = {value:.2f} s again")
         elif mtype == "TIMESYNC" and msg.tc1 != 0:  # the autopilot's echo of one of our requests
             self.round_trip.on_reply(msg.ts1, mono_s, self.clock.rate)
         elif mtype == "STATUSTEXT":
@@ -626,6 +639,8 @@ class Companion:
         phase = self.supervisor.phase
         if phase in (Phase.DONE, Phase.ABORTED):
             self._confirm_handback(now)
+            if not self.handing_back:
+                self._restore_timeout(mono_s)
             return
         self._configure_autopilot(mono_s)
         if "heartbeat" in self.seen and mono_s - self._timesync_sent_mono >= self.TIMESYNC_PERIOD_S:
@@ -791,6 +806,7 @@ class Companion:
             return 0.0
         return min(max(self.cfg.latency_lead * rtt, 0.0), self.cfg.max_lead_s)
 
+    TIMEOUT_PARAM_MAX_S = 60.0  # the largest either autopilot takes (PX4's COM_OF_LOSS_T; Copter's is 0.1-5 s)
     GUID_TIMEOUT_RETRY_S = 1.0  # wall seconds between PARAM_SETs until the autopilot echoes it
     GUID_TIMEOUT_TRIES = 5  # then give up: an autopilot without it never echoes
 
@@ -807,6 +823,17 @@ class Companion:
         want = self.setpoint_timeout_s()
         if want is None or self.guid_timeout_confirmed is not None or "heartbeat" not in self.seen:
             return
+        if self._guid_timeout_read_mono is None:  # first its value now, to put back at the end
+            self._guid_timeout_read_mono = mono_s
+            self.out.param_read(self.flavour.timeout_param)
+            return
+        if self.guid_timeout_before is None and self._guid_timeout_tries == 0:
+            if mono_s - self._guid_timeout_read_mono < self.GUID_TIMEOUT_RETRY_S:
+                return  # waiting for the answer
+            self._say(
+                mavlink.MAV_SEVERITY_WARNING,
+                f"Companion: {self.flavour.timeout_param} not read: not restored",  # (50 characters at most)
+            )
         if mono_s - self._guid_timeout_sent_mono < self.GUID_TIMEOUT_RETRY_S:
             return
         if self._guid_timeout_tries >= self.GUID_TIMEOUT_TRIES:
@@ -1059,6 +1086,54 @@ class Companion:
             self.handback["confirmed"] = False
             self._say(mavlink.MAV_SEVERITY_CRITICAL, f"Companion: {self.handback['mode']} not taken: take over")
 
+    RESTORE_RETRY_S = 0.5  # wall seconds between PARAM_SETs of the value before ours...
+    RESTORE_CONFIRM_S = 3.0  # ... until the autopilot echoes it
+
+    def _restore_timeout(self, mono_s: float) -> None:
+        """After the hand-back, put the setpoint timeout back to its value before ours:
+        ArduPilot stores a PARAM_SET, so a Copter would keep 0.3 s for its next flights, in
+        GUIDED under any other companion or ground station. Asked for every RESTORE_RETRY_S
+        until the autopilot echoes it, for RESTORE_CONFIRM_S; the process runs on while
+        :attr:`winding_up`. Nothing to do where it was never changed, or never read."""
+        before, ours = self.guid_timeout_before, self.guid_timeout_confirmed
+        if self.restore is None:
+            if before is None or ours is None or abs(before - ours) < 1e-3:
+                return
+            self.restore = {"param": self.flavour.timeout_param, "value": before, "requests": 0, "confirmed": None}
+            self._restore_since_mono = mono_s
+        if not self.restoring:
+            return
+        if mono_s - self._restore_since_mono >= self.RESTORE_CONFIRM_S - 1e-9:
+            self.give_up_restore()
+        elif mono_s - self._restore_sent_mono >= self.RESTORE_RETRY_S - 1e-9:
+            self.out.param_set(self.restore["param"], self.restore["value"])
+            self.restore["requests"] += 1
+            self._restore_sent_mono = mono_s
+
+    @property
+    def restoring(self) -> bool:
+        """The setpoint timeout's old value asked for and not yet echoed (nor given up on)."""
+        return self.restore is not None and self.restore["confirmed"] is None
+
+    def give_up_restore(self) -> None:
+        if self.restoring:
+            assert self.restore is not None
+            self.restore["confirmed"] = False
+            param, was = self.restore["param"], self.restore["value"]
+            self._say(
+                mavlink.MAV_SEVERITY_WARNING,
+                f"Companion: {param} left at {self.guid_timeout_confirmed:g} s, was {was:g}",
+            )
+
+    @property
+    def winding_up(self) -> bool:
+        """After the outcome, still at work: a hand-back unconfirmed, or the setpoint timeout
+        not yet put back (or about to be: a hand-back just taken)."""
+        if self.handing_back or self.restoring:
+            return True
+        changed = self.guid_timeout_before is not None and self.guid_timeout_confirmed is not None
+        return self.restore is None and changed and abs(self.guid_timeout_before - self.guid_timeout_confirmed) >= 1e-3
+
     def time_out(self, reason: str) -> None:
         """The process's own time limit, by phase: an approach or a landing aborts (a
         climb-out near the deck, then the hand-back); a climb-out runs on to its own end; a
@@ -1197,6 +1272,8 @@ class Companion:
         # the mode (or DISARMED) handed to, its requests, whether taken and the mode then (None: none)
         out["handback"] = dict(self.handback) if self.handback is not None else None
         out["guid_timeout_s"] = self.guid_timeout_confirmed  # GUID_TIMEOUT or COM_OF_LOSS_T; None: not confirmed
+        out["guid_timeout_before_s"] = self.guid_timeout_before  # its value before ours; None: unread
+        out["guid_timeout_restore"] = dict(self.restore) if self.restore is not None else None
         out["round_trip_s"] = self.round_trip.estimate_s()  # TIMESYNC, vehicle seconds (None: no echo)
         out["lead_s"] = self.lead_s()
         out["accel_model"] = self.cfg.accel_model  # the acceleration carried by the inner-loop model

@@ -34,7 +34,7 @@ from vsqp_common.config import strict_from_dict
 from vsqp_common.files import write_json_atomic
 from vsqp_common.signing import counters, read_key_file
 
-HANDBACK_WALL_S = 12.0  # vehicle seconds past --timeout: a climb-out (6 s) and the hand-back's confirmation (3 s)
+HANDBACK_WALL_S = 12.0  # vehicle s past --timeout: a climb-out (6 s), the hand-back (3 s), GUID_TIMEOUT put back (3 s)
 
 
 def plot_landing(trajectory: list[tuple[float, float, float]], summary: dict, path: Path) -> None:
@@ -138,7 +138,7 @@ def run(
     try:
         link.heartbeat()
         timed_out = False
-        while comp.outcome is None or comp.handing_back:  # then until the hand-back is shown
+        while comp.outcome is None or comp.winding_up:  # then until the hand-back is shown, the timeout put back
             mono = time.monotonic()
             if mono - start > wall_timeout_s and not timed_out:
                 timed_out = True
@@ -148,6 +148,7 @@ def run(
                 if comp.outcome is None:
                     comp._finish("aborted", f"no result after {wall_timeout_s:.0f} s")
                 comp.give_up_handback()
+                comp.give_up_restore()
                 break
             for msg, read_mono in link.poll():
                 comp.on_message(msg, read_mono)

@@ -158,6 +158,10 @@ class MavlinkLink:
             mavlink.MAVLink_param_set_message(*self.target, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
         )
 
+    def param_read(self, name: str) -> None:
+        """PARAM_REQUEST_READ by name (index -1): the autopilot answers with a PARAM_VALUE."""
+        self._send(mavlink.MAVLink_param_request_read_message(*self.target, name.encode(), -1))
+
     def timesync(self, ts1: int) -> None:
         """A TIMESYNC request (tc1 = 0): the autopilot echoes ``ts1`` with its own time."""
         self._send(mavlink.MAVLink_timesync_message(0, int(ts1)))

@@ -46,6 +46,7 @@ class Outbox:
     texts: list = field(default_factory=list)
     velocities: list = field(default_factory=list)
     params: list = field(default_factory=list)
+    reads: list = field(default_factory=list)
     timesyncs: list = field(default_factory=list)
 
     def setpoint(self, accel, time_boot_ms):
@@ -56,6 +57,9 @@ class Outbox:
 
     def param_set(self, name, value):
         self.params.append((name, value))
+
+    def param_read(self, name):
+        self.reads.append(name)
 
     def timesync(self, ts1):
         self.timesyncs.append(ts1)
@@ -141,6 +145,8 @@ class World:
         self.landed_state = mavlink.MAV_LANDED_STATE_IN_AIR
         self.vehicle_alive = self.ship_alive = True
         self.imu = "HIGHRES_IMU"  # or SCALED_IMU: an ArduPilot build without HIGHRES_IMU
+        self.params = {"GUID_TIMEOUT": 3.0, "COM_OF_LOSS_T": 1.0}  # what the autopilot answers a read with
+        self._reads_answered = 0
 
     def feed(self, m):
         self.comp.on_message(m, self.t)  # mono clock == vehicle clock (speed-up 1)
@@ -152,6 +158,12 @@ class World:
 
     def step(self, dt=0.05):
         self.t += dt
+        out = self.comp.out
+        if self.vehicle_alive and len(getattr(out, "reads", ())) > self._reads_answered:
+            for name in out.reads[self._reads_answered :]:
+                if name in self.params:
+                    self.feed(Msg("PARAM_VALUE", param_id=name, param_value=self.params[name]))
+            self._reads_answered = len(out.reads)
         if self.vehicle_alive:
             if round(self.t * 20) % 20 == 0:
                 self.feed(heartbeat(self.mode, self.armed, self.autopilot))
@@ -886,6 +898,69 @@ def test_guid_timeout_is_set_until_the_autopilot_confirms_it():
     World(comp2).start()
     comp2.tick(0.1)
     assert out2.params == [] and comp2.summary()["guid_timeout_s"] is None
+
+
+def _flown_and_taken_back(**world_params):
+    """A companion that set GUID_TIMEOUT (echoed) and flew, then the pilot's LOITER."""
+    comp, out = make()
+    world = World(comp)
+    world.params.update(world_params)
+    world.start()
+    world.run(0.2)
+    if out.params:
+        comp.on_message(Msg("PARAM_VALUE", param_id="GUID_TIMEOUT", param_value=out.params[-1][1]), world.t)
+    world.run(2.8)
+    assert comp.supervisor.phase == Phase.LANDING and comp.outcome is None
+    world.mode = COPTER_MODES["LOITER"]
+    world.feed(heartbeat(world.mode, world.armed))
+    world.run(0.1)
+    assert comp.outcome == "aborted"
+    world.run(0.1)  # the tick after the end
+    return comp, out, world
+
+
+def test_the_setpoint_timeout_is_put_back_at_the_end():
+    """ArduPilot stores a PARAM_SET: GUID_TIMEOUT is read before it is set, and its old
+    value asked for again after the flight, every half second until the autopilot echoes
+    it, for 3 s; the process runs on meanwhile (winding_up). Unread, it is not put back;
+    already at ours, nothing is set."""
+    comp, out, world = _flown_and_taken_back()
+    assert out.reads == ["GUID_TIMEOUT"] and out.params[0] == ("GUID_TIMEOUT", 0.3)
+    assert comp.summary()["guid_timeout_before_s"] == 3.0 and comp.winding_up
+    assert out.params[-1] == ("GUID_TIMEOUT", 3.0)
+    world.run(1.0)  # no echo yet: asked again each half second
+    assert out.params[1:] == [("GUID_TIMEOUT", 3.0)] * 3 and comp.winding_up
+    comp.on_message(Msg("PARAM_VALUE", param_id="GUID_TIMEOUT", param_value=3.0), world.t)
+    world.run(1.0)
+    assert len(out.params) == 4 and not comp.winding_up
+    assert comp.summary()["guid_timeout_restore"] == {
+        "param": "GUID_TIMEOUT",
+        "value": 3.0,
+        "requests": 3,
+        "confirmed": True,
+    }
+    comp, out, world = _flown_and_taken_back()  # never echoed: given up after 3 s, the pilot told
+    world.run(2.8)
+    assert comp.winding_up
+    world.run(0.4)
+    assert not comp.winding_up and comp.summary()["guid_timeout_restore"]["confirmed"] is False
+    assert len(out.params) == 1 + 6 and any("GUID_TIMEOUT left at 0.3 s, was 3" in t for t in out.texts)
+    comp, out, world = _flown_and_taken_back(GUID_TIMEOUT=0.3)  # left at ours by an earlier flight
+    assert out.params == [] and comp.summary()["guid_timeout_s"] == 0.3 and not comp.winding_up
+    comp, out = make()  # an autopilot that does not answer the read: set after a second, not put back
+    world = World(comp)
+    world.params = {}
+    comp.on_message(Msg("PARAM_VALUE", param_id="GUID_TIMEOUT", param_value=7.0), world.t)  # before the read
+    world.start()
+    comp.tick(world.t)
+    assert out.reads == ["GUID_TIMEOUT"]
+    for garbage in (math.nan, math.inf, -1.0, 1e30):  # never a value to put back
+        comp.on_message(Msg("PARAM_VALUE", param_id="GUID_TIMEOUT", param_value=garbage), world.t)
+    world.run(0.9)
+    assert out.reads == ["GUID_TIMEOUT"] and out.params == []
+    world.run(0.3)
+    assert out.params == [("GUID_TIMEOUT", 0.3)] and any("not read: not restored" in t for t in out.texts)
+    assert comp.summary()["guid_timeout_before_s"] is None
 
 
 def test_round_trip_from_timesync_echoes():

@@ -145,6 +145,7 @@ def test_landing_on_the_paper_ship(flight, guidance, tmp_path):
     assert s["v_rel_z"] is not None and 0 <= s["v_rel_z"] < 5 and s["ttc"] > 2
     assert s["guidance"] == guidance
     assert s["guid_timeout_s"] == pytest.approx(0.3, abs=1e-3)  # set on the autopilot and echoed back
+    assert s["guid_timeout_before_s"] == pytest.approx(3.0) and s["guid_timeout_restore"]["confirmed"]  # and put back
     assert s["round_trip_s"] is not None and 0 < s["round_trip_s"] < 5.0  # the SITL answers TIMESYNC
 
 
@@ -244,4 +245,6 @@ def test_landing_on_a_px4_autopilot(flight, who):
     assert s["autopilot"] == "px4" and s["outcome"] in ("landed", "crashed"), (s, out)
     assert s["messages"]["prime_setpoints"] > 0 and s["messages"]["setpoints"] > 20
     assert s["guid_timeout_s"] == pytest.approx(0.5, abs=1e-3)  # COM_OF_LOSS_T at PX4's floor, set and echoed
+    restore = s["guid_timeout_restore"]  # put back to PX4's default once the flight was over
+    assert (restore["param"], restore["value"], restore["confirmed"]) == ("COM_OF_LOSS_T", 1.0, True), restore
     assert s["touchdown_confirmed_by"] in ("landed state", "disarm accepted", "disarmed"), s
