@@ -219,7 +219,8 @@ class Companion:
         self._guid_timeout_sent_mono = -math.inf
         self._guid_timeout_tries = 0
         self.guid_timeout_before: float | None = None  # its value before ours: put back at the end
-        self._guid_timeout_read_mono: float | None = None  # when it was asked for (None: not yet)
+        self._guid_timeout_read_mono: float | None = None  # when it was first asked for (None: not yet)
+        self._guid_timeout_reread_mono = -math.inf
         self.restore: dict[str, Any] | None = None  # putting it back: {param, value, requests, confirmed}
         self._restore_since_mono = self._restore_sent_mono = -math.inf
         self.round_trip = RoundTrip()
@@ -807,6 +808,8 @@ class Companion:
         return min(max(self.cfg.latency_lead * rtt, 0.0), self.cfg.max_lead_s)
 
     TIMEOUT_PARAM_MAX_S = 60.0  # the largest either autopilot takes (PX4's COM_OF_LOSS_T; Copter's is 0.1-5 s)
+    GUID_TIMEOUT_READ_S = 1.5  # wall seconds the value before ours is waited for, before ours is set anyway
+    GUID_TIMEOUT_REREAD_S = 0.5  # ... asked for again this often
     GUID_TIMEOUT_RETRY_S = 1.0  # wall seconds between PARAM_SETs until the autopilot echoes it
     GUID_TIMEOUT_TRIES = 5  # then give up: an autopilot without it never echoes
 
@@ -824,11 +827,14 @@ class Companion:
         if want is None or self.guid_timeout_confirmed is not None or "heartbeat" not in self.seen:
             return
         if self._guid_timeout_read_mono is None:  # first its value now, to put back at the end
-            self._guid_timeout_read_mono = mono_s
+            self._guid_timeout_read_mono = self._guid_timeout_reread_mono = mono_s
             self.out.param_read(self.flavour.timeout_param)
             return
         if self.guid_timeout_before is None and self._guid_timeout_tries == 0:
-            if mono_s - self._guid_timeout_read_mono < self.GUID_TIMEOUT_RETRY_S:
+            if mono_s - self._guid_timeout_read_mono < self.GUID_TIMEOUT_READ_S:
+                if mono_s - self._guid_timeout_reread_mono >= self.GUID_TIMEOUT_REREAD_S - 1e-9:
+                    self._guid_timeout_reread_mono = mono_s  # asked again: a read, or its answer, can be lost
+                    self.out.param_read(self.flavour.timeout_param)
                 return  # waiting for the answer
             self._say(
                 mavlink.MAV_SEVERITY_WARNING,
@@ -1089,26 +1095,38 @@ class Companion:
     RESTORE_RETRY_S = 0.5  # wall seconds between PARAM_SETs of the value before ours...
     RESTORE_CONFIRM_S = 3.0  # ... until the autopilot echoes it
 
+    @property
+    def timeout_to_restore(self) -> bool:
+        """Ours was asked for (echoed or not: the autopilot may hold it, and stores it) over a
+        known other value, and nothing has yet been done to put that back."""
+        before, want = self.guid_timeout_before, self.setpoint_timeout_s()
+        asked = self._guid_timeout_tries > 0 and want is not None
+        return self.restore is None and before is not None and asked and abs(before - want) >= 1e-3
+
     def _restore_timeout(self, mono_s: float) -> None:
         """After the hand-back, put the setpoint timeout back to its value before ours:
-        ArduPilot stores a PARAM_SET, so a Copter would keep 0.3 s for its next flights, in
-        GUIDED under any other companion or ground station. Asked for every RESTORE_RETRY_S
-        until the autopilot echoes it, for RESTORE_CONFIRM_S; the process runs on while
-        :attr:`winding_up`. Nothing to do where it was never changed, or never read."""
-        before, ours = self.guid_timeout_before, self.guid_timeout_confirmed
-        if self.restore is None:
-            if before is None or ours is None or abs(before - ours) < 1e-3:
-                return
-            self.restore = {"param": self.flavour.timeout_param, "value": before, "requests": 0, "confirmed": None}
+        ArduPilot and PX4 store a PARAM_SET, so a Copter would keep 0.3 s for its next
+        flights, in GUIDED under any other companion or ground station. Asked for every
+        RESTORE_RETRY_S until the autopilot echoes it, for RESTORE_CONFIRM_S (wall seconds:
+        the vehicle clock may not run); the process runs on while :attr:`winding_up`.
+        Nothing to do where it was never changed, or never read."""
+        if self.timeout_to_restore:
+            assert self.guid_timeout_before is not None
+            value = self.guid_timeout_before
+            self.restore = {"param": self.flavour.timeout_param, "value": value, "requests": 0, "confirmed": None}
             self._restore_since_mono = mono_s
         if not self.restoring:
             return
         if mono_s - self._restore_since_mono >= self.RESTORE_CONFIRM_S - 1e-9:
             self.give_up_restore()
         elif mono_s - self._restore_sent_mono >= self.RESTORE_RETRY_S - 1e-9:
-            self.out.param_set(self.restore["param"], self.restore["value"])
-            self.restore["requests"] += 1
-            self._restore_sent_mono = mono_s
+            self._request_restore(mono_s)
+
+    def _request_restore(self, mono_s: float) -> None:
+        assert self.restore is not None
+        self.out.param_set(self.restore["param"], self.restore["value"])
+        self.restore["requests"] += 1
+        self._restore_sent_mono = mono_s
 
     @property
     def restoring(self) -> bool:
@@ -1116,23 +1134,23 @@ class Companion:
         return self.restore is not None and self.restore["confirmed"] is None
 
     def give_up_restore(self) -> None:
-        if self.restoring:
-            assert self.restore is not None
-            self.restore["confirmed"] = False
-            param, was = self.restore["param"], self.restore["value"]
-            self._say(
-                mavlink.MAV_SEVERITY_WARNING,
-                f"Companion: {param} left at {self.guid_timeout_confirmed:g} s, was {was:g}",
-            )
+        """No more asking (the restore's time, or the process's, is up; or the process is
+        stopped). One last request where none was made yet, but only for a vehicle no longer
+        ours: under our command the short timeout is the safe one. The pilot is told."""
+        if self.timeout_to_restore and not self.guided_armed():
+            self._restore_timeout(self._mono)  # creates it, sends the first request
+        if self.restoring or self.timeout_to_restore:
+            param, want = self.flavour.timeout_param, self.setpoint_timeout_s()
+            was = self.guid_timeout_before
+            if self.restore is not None:
+                self.restore["confirmed"] = False
+            self._say(mavlink.MAV_SEVERITY_WARNING, f"Companion: {param} left at {want:g} s, was {was:g}")
 
     @property
     def winding_up(self) -> bool:
         """After the outcome, still at work: a hand-back unconfirmed, or the setpoint timeout
         not yet put back (or about to be: a hand-back just taken)."""
-        if self.handing_back or self.restoring:
-            return True
-        changed = self.guid_timeout_before is not None and self.guid_timeout_confirmed is not None
-        return self.restore is None and changed and abs(self.guid_timeout_before - self.guid_timeout_confirmed) >= 1e-3
+        return self.handing_back or self.restoring or self.timeout_to_restore
 
     def time_out(self, reason: str) -> None:
         """The process's own time limit, by phase: an approach or a landing aborts (a

@@ -34,7 +34,7 @@ from vsqp_common.config import strict_from_dict
 from vsqp_common.files import write_json_atomic
 from vsqp_common.signing import counters, read_key_file
 
-HANDBACK_WALL_S = 12.0  # vehicle s past --timeout: a climb-out (6 s), the hand-back (3 s), GUID_TIMEOUT put back (3 s)
+HANDBACK_WALL_S = 15.0  # s past --timeout: a climb-out (6 s), the hand-back (3 s), GUID_TIMEOUT put back (3 wall s)
 
 
 def plot_landing(trajectory: list[tuple[float, float, float]], summary: dict, path: Path) -> None:
@@ -169,8 +169,8 @@ def run(
                     next_tick_s += 1.0 / cfg.rate_hz
                     if now > next_tick_s + 0.5:  # fell far behind: skip, do not burst
                         next_tick_s = now + 1.0 / cfg.rate_hz
-            elif comp.supervisor.phase.value == "gates":
-                comp.tick(mono)  # lets the gate timeout run before any vehicle message
+            elif comp.supervisor.phase.value == "gates" or comp.outcome is not None:
+                comp.tick(mono)  # the gate timeout before any vehicle message; the winding-up after the end
             if not quiet and comp.status_line and mono - last_status > 0.2:
                 print(f"\r{comp.status_line}", end="", flush=True)
                 last_status = mono
@@ -181,6 +181,10 @@ def run(
             )
             link.wait(min(max(wait, 0.0), 0.05))
     finally:
+        try:  # stopped early (a signal, an error): a last request for the old setpoint timeout, or a word
+            comp.give_up_restore()
+        except Exception as exc:  # noqa: BLE001 - the summary and the logs come first
+            log(f"companion: the setpoint timeout not put back: {exc!r}")
         summary = comp.summary(policy=str(policy.path) if policy is not None else "")
         summary["signing"] = counters(link.conn.mav) if key is not None else None
         if summary_json is not None:

@@ -956,11 +956,53 @@ def test_the_setpoint_timeout_is_put_back_at_the_end():
     assert out.reads == ["GUID_TIMEOUT"]
     for garbage in (math.nan, math.inf, -1.0, 1e30):  # never a value to put back
         comp.on_message(Msg("PARAM_VALUE", param_id="GUID_TIMEOUT", param_value=garbage), world.t)
-    world.run(0.9)
-    assert out.reads == ["GUID_TIMEOUT"] and out.params == []
-    world.run(0.3)
+    world.run(1.4)  # asked again each half second
+    assert out.reads == ["GUID_TIMEOUT"] * 3 and out.params == []
+    world.run(0.2)
     assert out.params == [("GUID_TIMEOUT", 0.3)] and any("not read: not restored" in t for t in out.texts)
-    assert comp.summary()["guid_timeout_before_s"] is None
+    comp.on_message(Msg("PARAM_VALUE", param_id="GUID_TIMEOUT", param_value=0.3), world.t)  # its echo
+    assert comp.summary()["guid_timeout_before_s"] is None  # ours, never taken for the value before
+    world.run(2.0)
+    world.mode = COPTER_MODES["LOITER"]
+    world.feed(heartbeat(world.mode, world.armed))
+    world.run(1.0)
+    assert comp.outcome == "aborted" and not comp.winding_up and out.params == [("GUID_TIMEOUT", 0.3)]
+
+
+def test_the_setpoint_timeout_is_put_back_though_never_echoed_and_when_stopped():
+    """A set that was never echoed may still be held (and stored): it is put back too. Stopped
+    before the end (a signal, the time limit), one last request goes out, unless the vehicle
+    is still ours: under our command the short timeout is the safe one."""
+    comp, out = make()
+    world = World(comp)
+    world.start()
+    world.run(3.0)
+    assert out.params[0] == ("GUID_TIMEOUT", 0.3) and comp.summary()["guid_timeout_s"] is None  # no echo
+    world.mode = COPTER_MODES["LOITER"]
+    world.feed(heartbeat(world.mode, world.armed))
+    world.run(0.3)
+    assert out.params[-1] == ("GUID_TIMEOUT", 3.0) and comp.winding_up
+    comp, out = make()  # stopped mid-flight: nothing sent, the pilot told
+    world = World(comp)
+    world.start()
+    world.run(3.0)
+    n = len(out.params)
+    comp.give_up_restore()
+    assert len(out.params) == n and any("GUID_TIMEOUT left at 0.3 s, was 3" in t for t in out.texts)
+    comp, out = make()  # stopped once the vehicle is not ours: one last request
+    world = World(comp)
+    world.start()
+    world.run(3.0)
+    world.mode = COPTER_MODES["LOITER"]
+    world.feed(heartbeat(world.mode, world.armed))
+    comp.give_up_restore()  # before any tick after the end
+    assert out.params[-1] == ("GUID_TIMEOUT", 3.0) and not comp.winding_up
+    assert comp.summary()["guid_timeout_restore"] == {
+        "param": "GUID_TIMEOUT",
+        "value": 3.0,
+        "requests": 1,
+        "confirmed": False,
+    }
 
 
 def test_round_trip_from_timesync_echoes():

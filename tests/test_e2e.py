@@ -175,6 +175,7 @@ def test_the_process_time_limit_hands_the_vehicle_back(flight):
     assert s["handback"] is not None, (s, out)  # None: timed out before it was commanding (gates too slow)
     assert s["handback"]["mode"] == "LOITER" and s["handback"]["confirmed"] is True, s["handback"]
     assert s["handback"]["mode_after"] == "LOITER"
+    assert s["guid_timeout_restore"]["confirmed"] is True, s["guid_timeout_restore"]  # then GUID_TIMEOUT put back
 
 
 def test_takeoff_from_the_deck_then_land(flight):

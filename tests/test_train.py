@@ -273,7 +273,10 @@ def test_shipped_configs_load():
     from training.chain import is_chain_file, load_chain
 
     for path in Path("training/configs").glob("*.yaml"):
-        load_chain(path) if is_chain_file(path) else train.load_train_config(path)
+        if is_chain_file(path):
+            load_chain(path)
+        else:
+            train.load_train_config(path)
     for path in Path("training/studies").glob("*.yaml"):
         study.load_study(path)
 
@@ -471,8 +474,19 @@ def test_a_chain_trains_its_stages_as_the_separate_commands_do(tmp_path, capsys)
     assert train.main(["--config", str(tmp_path / "one.yaml"), "--out", str(a), "--no-progress"]) == 0
     argv = ["--config", str(tmp_path / "two.yaml"), "--out", str(b), "--resume", str(a / "policy.npz"), "--no-progress"]
     assert train.main(argv) == 0
-    for wa, wb in zip(load_policy(out / "policy.npz").weights, load_policy(b / "policy.npz").weights, strict=True):
-        np.testing.assert_array_equal(wa, wb)
+    chained, separate = np.load(out / "policy.npz"), np.load(b / "policy.npz")
+    assert sorted(chained.files) == sorted(separate.files)
+    for name in chained.files:  # weights, biases, normalisation, log_std, config: the same file
+        np.testing.assert_array_equal(chained[name], separate[name], err_msg=name)
+    assert (out / "two" / "command.txt").read_text().split() == [
+        "vsqp-train",
+        "--config",
+        str(tmp_path / "two.yaml"),
+        "--out",
+        str(out / "two"),
+        "--resume",
+        str(out / "one" / "policy.npz"),
+    ]  # the single command that trains the stage so
     record = json.loads((out / "chain.json").read_text())
     assert [s["out"] for s in record["stages"]] == [str(out / "one"), str(out / "two")]
     assert record["stages"][1]["resume"] == str(out / "one" / "policy.npz")
@@ -494,6 +508,43 @@ def test_a_chain_trains_its_stages_as_the_separate_commands_do(tmp_path, capsys)
     said = capsys.readouterr().out
     assert said.count("finished before") == 1 and "1 stage(s) kept" in said
     assert json.loads((out / "chain.json").read_text())["stages"][1]["kept"] is False
+
+
+def test_a_chain_stopped_midway_goes_on_where_it_stopped(tmp_path, monkeypatch, capsys):
+    """A chain cut short in its second stage: rerun, the first is kept and the second
+    trains; meanwhile no product of an earlier chain is left looking like this one's. A
+    stage folder trained or trimmed into since its chain is not kept."""
+    from dataclasses import replace
+
+    chain = _tiny_chain(tmp_path)
+    out = tmp_path / "chained"
+    argv = ["--config", str(chain), "--out", str(out), "--no-progress"]
+    assert train.main(argv) == 0
+    two = yaml.safe_load((tmp_path / "two.yaml").read_text())
+    two["run"]["seed"] = 5  # the second stage changed, then the rerun cut short in it
+    (tmp_path / "two.yaml").write_text(yaml.safe_dump(two))
+    real_run = train.run
+
+    def cut_short(cfg, stage_out, **kw):
+        (stage_out / "policy.npz").write_bytes(b"half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(train, "run", cut_short)
+    with pytest.raises(KeyboardInterrupt):
+        train.main(argv)
+    assert not (out / "policy.npz").exists() and not (out / "eval.json").exists()
+    assert json.loads((out / "chain.json").read_text())["wall_s"] is None
+    monkeypatch.setattr(train, "run", real_run)
+    capsys.readouterr()
+    assert train.main(argv) == 0
+    said = capsys.readouterr().out
+    assert "one.yaml finished before" in said and "two.yaml -> " in said
+    assert load_policy(out / "policy.npz").config_digest == train.load_train_config(tmp_path / "two.yaml").digest()
+    policy = load_policy(out / "two" / "policy.npz")
+    save_policy(out / "two" / "policy.npz", replace(policy, trim_rel_pos_m=(0.01, 0.0)))
+    capsys.readouterr()
+    assert train.main(argv) == 0  # retrimmed by hand since: trained again
+    assert capsys.readouterr().out.count("finished before") == 1
 
 
 def test_a_bad_chain_is_refused_before_anything_trains(tmp_path, capsys):
@@ -522,10 +573,9 @@ def test_a_bad_chain_is_refused_before_anything_trains(tmp_path, capsys):
 
 
 def test_the_shipped_chain_is_the_recipe_of_the_shipped_policy():
-    from pathlib import Path
-
+    from companion.policy import SHIPPED_POLICY
     from training.chain import load_chain
 
     chain = load_chain("training/configs/shipped.chain.yaml")
     assert [p.name for p, _ in chain.stages] == ["crest.yaml", "crest_tune.yaml", "crest_contact.yaml"]
-    assert Path("training/configs/crest_contact.yaml").read_text().count("shipped default policy") == 1
+    assert chain.stages[-1][1].env.observation == load_policy(SHIPPED_POLICY).layout

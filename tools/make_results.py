@@ -70,7 +70,7 @@ def table(summaries: dict[str, dict]) -> list[str]:
     return lines
 
 
-def target_table(all_summaries: dict[str, dict], stages: list[dict] = ()) -> list[str]:
+def target_table(all_summaries: dict[str, dict], stages: list[dict] | None = None) -> list[str]:
     """The issue's targets for ppo, measured here: met or missed, with the figure; with the
     shipped file's training ``stages`` (:func:`training_stages`), its cost from scratch too."""
     rows = ["| scenario | target | measured (ppo) | |", "|---|---|---:|---|"]
@@ -80,13 +80,12 @@ def target_table(all_summaries: dict[str, dict], stages: list[dict] = ()) -> lis
 
     for scenario, s in all_summaries.items():
         ppo, pid = s["ppo"], s["pid-rel"]
+        rate = f"{100 * ppo['success_rate']:.1f} % ({success_interval(ppo)})"
         if scenario.startswith("seastate"):
-            rate = f"{100 * ppo['success_rate']:.1f} % ({success_interval(ppo)})"
             row(scenario, "success >= 95 %", rate, ppo["success_rate"] >= 0.95)
             ratio = (pid["v_rel_z"]["mean"] or 0) / (ppo["v_rel_z"]["mean"] or float("inf"))
             row(scenario, "mean v_rel_z 3x lower than pid-rel", f"{ratio:.2f}x", ratio >= 3.0)
             continue
-        rate = f"{100 * ppo['success_rate']:.1f} % ({success_interval(ppo)})"
         row(scenario, "success >= 99 %", rate, ppo["success_rate"] >= 0.99)
         row(scenario, "mean v_dz <= 0.05 m/s", fmt(ppo["v_dz"]["mean"]), (ppo["v_dz"]["mean"] or 9) <= 0.05)
         row(scenario, "max v_dz <= 0.15 m/s", fmt(ppo["v_dz"]["max"]), (ppo["v_dz"]["max"] or 9) <= 0.15)
@@ -94,12 +93,10 @@ def target_table(all_summaries: dict[str, dict], stages: list[dict] = ()) -> lis
         row(scenario, "mean ttc <= 15 s", fmt(ppo["ttc"]["mean"]), (ppo["ttc"]["mean"] or 99) <= 15)
     if stages:
         wall = sum(r["wall_s"] for r in stages)
-        row(
-            "training",
-            "the shipped file from scratch in <= 15 min",
-            f"{wall / 60:.1f} min of training",
-            wall <= 15 * 60,
+        what = (
+            "the shipped file trained from scratch in <= 15 min (training time: start-up, trim, evaluation not counted)"
         )
+        row("training", what, f"{wall / 60:.1f} min", wall <= 15 * 60)
     return rows
 
 
@@ -173,7 +170,9 @@ def _command(run: Path) -> str:
         command = (run / "command.txt").read_text().strip()
     except OSError:
         return f"(no command.txt in {run})"
-    words = command.split()
+    here = f"{Path.cwd()}/"
+    words = [w.removeprefix(here) for w in command.split()]  # this checkout's paths, relative
+    command = " ".join(words)
     if "--out" in words[:-1] and Path(words[words.index("--out") + 1]).resolve() != run.resolve():
         return f"`{command}` (its output since renamed {run})"
     return f"`{command}`"
@@ -280,7 +279,8 @@ def main(argv: list[str] | None = None) -> int:
             f"({parts}; run directories {', '.join(r['run'] for r in stages)}). "
             "Reproduce from scratch, in order: "
             + "; then ".join(r["command"] for r in stages)
-            + ". The shipped file is the last run's `policy.npz`, trimmed (`python -m training.trim`). The runs "
+            + ". The shipped file is the last run's `policy.npz`, trimmed (`python -m training.trim --policy "
+            "FILE`, 12 s). The runs "
             "were made at the commit that docs/training_log.md names for the shipped file; at this commit "
             "`vsqp-train --config training/configs/shipped.chain.yaml` runs the same recipe in one command. "
             "Since the crest fit's rewrite it gives a sibling of the shipped file, not the file "

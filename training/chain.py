@@ -7,23 +7,30 @@ stage before it exported. The shipped policy's recipe is such a chain
 A chain file is YAML with two keys, nothing else (an unknown key is refused, naming it):
 
 - ``chain``: the stage configs in order, paths relative to the chain file. Every one is
-  loaded and checked before the first trains; a stage after the first must be able to
-  resume (no ``run.warm_start``).
+  loaded and checked (as ``vsqp-train`` checks a config) before the first trains, and a
+  stage after the first must be able to resume (no ``run.warm_start``). Whether the file a
+  stage resumes from fits it (its layout, its base law) is known only once that file
+  exists: a misfit stops the chain there, after the stages before it.
 - ``evaluate_stages`` (default false): evaluate every stage's export. False evaluates the
   last one only: the stages before it are trained on, not shipped.
 
 The run directory gets one directory per stage (named after its config, as a single
-``vsqp-train`` run's), ``chain.json`` (rewritten atomically after each stage: the stages,
-their training time, and the chain's wall time from its start to the last stage's files)
-and the last stage's ``policy.npz`` and ``eval.json``. A chain run again into the same
-directory keeps the leading stages that finished with the same config and the same file
-to start from, and trains the rest: a chain stopped midway goes on where it stopped.
+``vsqp-train`` run's, its ``command.txt`` the single command that trains it so),
+``chain.json`` (rewritten atomically after each stage: the stages, their training time,
+and the chain's wall time from its start to the last stage's files; null until then) and
+the last stage's ``policy.npz`` and ``eval.json``. A chain run again into the same
+directory keeps the leading stages that a chain finished with the same config (digest:
+changing the evaluation counts), the same file to start from and their policy file as
+written, and trains the rest: a chain stopped midway goes on where it stopped, without
+the earlier product until it ends. The code is not compared: after a change to it,
+delete the stage folders to train them again.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import shlex
 import shutil
 import time
 from dataclasses import dataclass, replace
@@ -91,8 +98,18 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def run_chain(chain: Chain, out: Path, progress_bar: bool = True, command: str = "") -> dict[str, Any]:
-    """Train the stages in order into ``out/<config name>``; returns ``chain.json``'s content."""
+def stage_command(path: Path, stage_out: Path, resume: Path | None, seed: int | None) -> str:
+    """The single ``vsqp-train`` command that trains the stage as the chain does."""
+    words = ["vsqp-train", "--config", str(path), "--out", str(stage_out)]
+    words += ["--resume", str(resume)] if resume is not None else []
+    return shlex.join(words + (["--seed", str(seed)] if seed is not None else []))
+
+
+def run_chain(
+    chain: Chain, out: Path, progress_bar: bool = True, command: str = "", seed: int | None = None
+) -> dict[str, Any]:
+    """Train the stages in order into ``out/<config name>``; returns ``chain.json``'s content.
+    Each stage's ``command.txt`` is its own single command (:func:`stage_command`)."""
     from training.train import run
 
     t0 = time.perf_counter()
@@ -111,11 +128,16 @@ def run_chain(chain: Chain, out: Path, progress_bar: bool = True, command: str =
             print(f"chain stage {i + 1}/{len(chain.stages)}: {path.name} finished before in {stage_out}, kept")
             summary = done
         else:
+            if reusing:  # the product of an earlier chain is not this one's: gone until this one ends
+                for name in ("policy.npz", "eval.json"):
+                    (out / name).unlink(missing_ok=True)
             reusing = False
             (stage_out / "chain_stage.json").unlink(missing_ok=True)  # a stage cut short is never taken as finished
             print(f"chain stage {i + 1}/{len(chain.stages)}: {path.name} -> {stage_out}", flush=True)
-            summary = run(cfg, stage_out, resume=resume, progress_bar=progress_bar, command=command)
-            write_json_atomic(stage_out / "chain_stage.json", start)
+            stage = stage_command(path, stage_out, resume, seed)
+            summary = run(cfg, stage_out, resume=resume, progress_bar=progress_bar, command=stage)
+            finished = {**start, "config_digest": cfg.digest(), "policy_digest": _digest(stage_out / "policy.npz")}
+            write_json_atomic(stage_out / "chain_stage.json", finished)
         record["stages"].append(
             {
                 **start,
@@ -140,12 +162,17 @@ def run_chain(chain: Chain, out: Path, progress_bar: bool = True, command: str =
 
 
 def _finished(stage_out: Path, cfg: TrainConfig, start: dict[str, Any]) -> dict[str, Any] | None:
-    """A stage's summary if ``stage_out`` holds that stage finished: the same config
-    (digest), started from the same file (digest), its policy file written."""
+    """A stage's summary if ``stage_out`` holds that stage, finished by a chain: the same
+    config, started from the same file, and its policy file the one that run wrote (all
+    by digest; a run or a trim into the folder since is not the chain's)."""
     try:
         summary = json.loads((stage_out / "eval.json").read_text())
         began = json.loads((stage_out / "chain_stage.json").read_text())
-        same = summary["config_digest"] == cfg.digest() and began["resume_digest"] == start["resume_digest"]
+        same = (
+            summary["config_digest"] == began["config_digest"] == cfg.digest()
+            and began["resume_digest"] == start["resume_digest"]
+            and began["policy_digest"] == _digest(stage_out / "policy.npz")
+        )
     except (OSError, ValueError, TypeError, KeyError):
         return None
-    return summary if same and (stage_out / "policy.npz").is_file() else None
+    return summary if same else None

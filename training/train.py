@@ -709,7 +709,8 @@ def _main_chain(args: argparse.Namespace, command: str) -> int:
         return 2
     try:
         chain = load_chain(args.config, seed=args.seed)
-        run_chain(chain, args.out or Path("runs") / args.config.name.split(".")[0], not args.no_progress, command)
+        out = args.out or Path("runs") / args.config.name.removesuffix(".yaml").removesuffix(".chain")
+        run_chain(chain, out, not args.no_progress, command, seed=args.seed)
     except ConfigError as exc:
         print(f"vsqp-train: {exc}", file=sys.stderr)
         return 2
