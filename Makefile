@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 SHIP_DATA ?= ../shared/data/ship_motion
 
-.PHONY: demo demo-offline test lint bench data results clean fault-matrix fuzz
+.PHONY: demo demo-offline test lint bench data results clean fault-matrix fuzz train
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -48,6 +48,10 @@ bench: $(STAMP)
 	$(PY) tools/bench/companion_latency.py
 	$(PY) tools/bench/train_speed.py
 	$(PY) tools/bench/pad_accel.py
+
+# The shipped policy's recipe from scratch, in one command (training/configs/shipped.chain.yaml).
+train: $(STAMP)
+	$(PY) -m training.train --config training/configs/shipped.chain.yaml --out runs/shipped --no-progress
 
 results: $(STAMP) data
 	$(PY) -m tools.make_results

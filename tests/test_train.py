@@ -547,6 +547,14 @@ def test_a_chain_stopped_midway_goes_on_where_it_stopped(tmp_path, monkeypatch, 
     assert capsys.readouterr().out.count("finished before") == 1
 
 
+def test_a_chain_can_evaluate_every_stage(tmp_path):
+    chain = _tiny_chain(tmp_path, evaluate_stages=True)
+    out = tmp_path / "chained"
+    assert train.main(["--config", str(chain), "--out", str(out), "--no-progress"]) == 0
+    for stage in ("one", "two"):
+        assert json.loads((out / stage / "eval.json").read_text())["evaluations"][0]["episodes"] == 4
+
+
 def test_a_bad_chain_is_refused_before_anything_trains(tmp_path, capsys):
     chain = _tiny_chain(tmp_path)
     out = tmp_path / "r"

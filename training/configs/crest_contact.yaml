@@ -15,6 +15,9 @@
 # Reproduce: vsqp-train --config training/configs/crest.yaml --out runs/crest
 #            vsqp-train --config training/configs/crest_tune.yaml --resume runs/crest/policy.npz --out runs/crest_tune
 #            vsqp-train --config training/configs/crest_contact.yaml --resume runs/crest_tune/policy.npz --out runs/crest_contact
+#   or in one command: vsqp-train --config training/configs/shipped.chain.yaml --out runs/shipped
+#   (at the shipped file's commit 68c5eeb, the three commands give it byte for byte in 647 s alone, the trim
+#   included; at later commits a sibling: docs/training_log.md)
 env:
   ship: [paper-train, 'seastate:2', 'seastate:3', 'seastate:4', 'seastate:5']
   observation: deckcrestt29-v1
