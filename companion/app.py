@@ -385,8 +385,8 @@ class Companion:
 
     def _on_ship(self, mtype: str, msg: Any, mono_s: float) -> None:
         now = self.clock.now(mono_s)
-        if not math.isfinite(now):
-            return  # no vehicle clock yet
+        if not (math.isfinite(now) and self.clock.settled):
+            return  # no vehicle clock yet, or not yet at its rate: beacon stamps mapped on it would be seconds off
         if mtype == "HEARTBEAT":
             if msg.type == mavlink.MAV_TYPE_SURFACE_BOAT:
                 self.seen["ship_heartbeat"] = now

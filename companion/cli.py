@@ -199,7 +199,8 @@ def run(
             plot_landing(comp.trajectory, summary, plot)
     if not quiet:
         print()
-        print(json.dumps({k: summary[k] for k in ("outcome", "v_dz", "v_rel_z", "d_xy", "ttc", "reason")}))
+        shown = {k: summary[k] for k in ("outcome", "v_dz", "v_rel_z", "d_xy", "ttc", "reason")}
+        print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in shown.items()}))
     return summary
 
 

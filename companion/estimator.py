@@ -99,6 +99,13 @@ class VehicleClock:
     def rate(self) -> float:
         return self._rate
 
+    @property
+    def settled(self) -> bool:
+        """Synced and running at a fitted rate (MIN_SPAN_S of wall time of messages in).
+        Before then it runs at the nominal speed-up, which a companion that joins a
+        running SITL does not know yet: its vehicle time can then leap by seconds."""
+        return len(self._history) > 1 and self._history[-1][0] - self._history[0][0] >= self.MIN_SPAN_S
+
     JUMP_S = 5.0  # a stamp this far from the clock is a reboot, a stray packet or a spoof
     REBOOT_SAMPLES = 10  # consistent stamps it takes to believe a jump (a reboot)
 

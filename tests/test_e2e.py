@@ -18,7 +18,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 class Flight:
     """A SITL sending to the companion's port and to a test ground station's port."""
 
-    def __init__(self, tmp_path, sitl_args=(), companion_args=()):
+    def __init__(self, tmp_path, sitl_args=(), companion_args=(), join_at_beacon_s=None):
         self.port, self.gcs_port = free_udp_port(), free_udp_port()
         self.gcs = mavutil.mavlink_connection(
             f"udpin:127.0.0.1:{self.gcs_port}", source_system=255, source_component=190
@@ -38,6 +38,17 @@ class Flight:
             stderr=subprocess.DEVNULL,
         )
         self.summary_path = tmp_path / "summary.json"
+        if join_at_beacon_s is not None:  # the companion joins a SITL already running, as it would an autopilot
+            beacon = wait_for(
+                self.gcs,
+                lambda m: (
+                    m.get_type() == "GLOBAL_POSITION_INT"
+                    and m.get_srcSystem() == 17
+                    and m.time_boot_ms >= 1000 * join_at_beacon_s
+                ),
+                60,
+            )
+            assert beacon is not None, "the SITL's beacon never reached the joining time"
         self.companion = subprocess.Popen(
             [
                 sys.executable,
@@ -83,8 +94,8 @@ class Flight:
 def flight(tmp_path):
     made = []
 
-    def start(sitl_args=(), companion_args=()):
-        f = Flight(tmp_path, sitl_args, companion_args)
+    def start(sitl_args=(), companion_args=(), **kw):
+        f = Flight(tmp_path, sitl_args, companion_args, **kw)
         made.append(f)
         return f
 
@@ -154,6 +165,16 @@ def test_landing_on_a_measured_record(flight, usv_record_csv, guidance):
     f = flight(("--speedup", "10", "--ship", f"csv:{usv_record_csv}"), ("--guidance", guidance))
     rc, s, out = f.finish()
     assert s["outcome"] in ("landed", "crashed"), (s, out)
+
+
+def test_joining_a_running_sitl_rejects_no_beacon_fix(flight):
+    """Started after the SITL (as against a flying autopilot), the companion's vehicle
+    clock runs at the nominal speed-up until its rate is fitted: beacon fixes mapped on it
+    then read as seconds-long jumps. They wait for the fitted clock instead."""
+    f = flight(("--speedup", "10", "--ship", "paper", "--seed", "4"), ("--guidance", "ppo"), join_at_beacon_s=8.0)
+    rc, s, out = f.finish()
+    assert s["outcome"] in ("landed", "crashed"), (s, out)
+    assert s["messages"]["rejected_ship"] == 0, s["messages"]
 
 
 def test_landing_on_an_autopilot_without_highres_imu(flight, tmp_path):

@@ -106,7 +106,7 @@ def test_a_guidance_name_says_which_policy_file_it_flies():
 def test_demo_runs(capsys):
     demo.main(["--episodes", "5", "--record", "/nonexistent.csv"])
     out = capsys.readouterr().out
-    assert "pid-rel on paper" in out and "pid-abs on paper" in out and "v_dz" in out
+    assert "ppo on paper" in out and "pid-rel on paper" in out and "pid-abs on paper" in out and "v_dz" in out
 
 
 def test_observation_sensitivity_variants_replace_only_their_part(tmp_path):

@@ -103,9 +103,12 @@ def main(argv: list[str] | None = None) -> int:
         sitl.wait(timeout=10)
     if summary.exists():
         s = json.loads(summary.read_text())
+        shown = {k: "-" if s[k] is None else f"{s[k]:.3f}" for k in ("v_dz", "v_rel_z", "d_xy", "ttc")}
         print(
-            f"demo: {s['outcome']}  v_dz {s['v_dz']}  v_rel_z {s['v_rel_z']}  d_xy {s['d_xy']}  ttc {s['ttc']}"
-            f"  (summary: {summary})"
+            f"demo: {s['outcome']}  v_rel_z {shown['v_rel_z']} m/s  d_xy {shown['d_xy']} m  "
+            f"v_dz {shown['v_dz']} m/s  ttc {shown['ttc']} s  (summary: {summary})\n"
+            "  a landing: v_rel_z (the touchdown speed against the deck) <= 0.5 m/s and d_xy (off the pad "
+            "centre) <= 0.5 m; v_dz is the vehicle's own speed (DESIGN.md's metrics)"
         )
     return 0 if rc in (0, 1) else rc  # a crash landing is a result, not a demo failure
 

@@ -320,9 +320,11 @@ def main(argv: list[str] | None = None) -> int:
             f.write(json.dumps(row) + "\n")
             f.flush()
             done.append(row)
-            print(
+            truth = "success" if row["success"] else "unsafe" if row["unsafe"] else "no success"
+            v_rel = "-" if row["v_rel_z"] is None else f"{row['v_rel_z']:.3f}"
+            print(  # the SITL's verdict and impact (the table's), then the companion's own reading
                 f"[{i}/{len(todo)}] {row['cell']:<34} {row['guidance']:<8} seed {row['seed']:<3} "
-                f"{row['companion_outcome']:<8} v_rel_z {row['v_rel_z']}  ({row['wall_s']:.1f} s)",
+                f"{truth:<10} v_rel_z {v_rel} (companion: {row['companion_outcome']})  ({row['wall_s']:.1f} s)",
                 flush=True,
             )
     keys = {(c.name, law, args.seed + i) for c in cells for law in args.guidance for i in range(args.episodes)}

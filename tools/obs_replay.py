@@ -246,7 +246,9 @@ def format_report(r: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m tools.obs_replay", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="python -m tools.obs_replay", description=" ".join(__doc__.split("\n\n")[0].split())
+    )
     p.add_argument("--log", type=Path, required=True, help="the companion's --log folder of a ppo landing")
     p.add_argument("--truth", type=Path, required=True, help="the SITL's --truth-log CSV")
     p.add_argument("--policy", type=Path, help="the policy file flown (default: the one its summary names)")

@@ -42,6 +42,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from companion.guidance import make_guidance  # noqa: E402
 from training.env import env_config  # noqa: E402
 from training.evaluate import run_episodes, scenario_config, summarise  # noqa: E402
 from vsqp_common.files import write_table_between  # noqa: E402
@@ -77,7 +78,7 @@ def cell_settings(cell: str) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     p.add_argument("--guidance", nargs="+", default=["ppo", "pid-rel"], help="ppo, ppo:POLICY_FILE, pid-rel...")
     p.add_argument("--scenario", default="paper")
     p.add_argument("--episodes", type=int, default=200)
@@ -94,12 +95,15 @@ def main(argv: list[str] | None = None) -> int:
         configs = [
             scenario_config(args.scenario, env_config({**cell_settings(cell), **ending}), judge) for cell in cells
         ]
-    except ValueError as exc:
+        for law in args.guidance:  # a missing or bad policy file: one line, before any episode
+            make_guidance(law, 1)
+    except ValueError as exc:  # (a PolicyFileError is one)
         print(f"offline_faults: {exc}", file=sys.stderr)
         return 2
     how = ", as the SITL" if args.sitl else ", to contact" if args.contact else ""
     print(f"{args.scenario}, {args.episodes} episodes, seed {args.seed}{how}")
     rows = ["| cell | guidance | success | mean v_rel_z | mean d_xy | mean ttc |", "|---|---|---:|---:|---:|---:|"]
+    print("\n".join(rows), flush=True)
     for cell, cfg in zip(cells, configs, strict=True):
         for law in args.guidance:
             s = summarise(run_episodes(law, cfg, args.episodes, args.seed)[0])

@@ -1,5 +1,6 @@
-"""`make demo` until the companion lands: fly the baseline guidance laws in the landing
-environment on the paper's test case and on a measured record, and print the metrics.
+"""`make demo-offline`: fly the shipped policy and the baseline guidance laws in the landing
+environment on the paper's test case and on a measured record, the same episodes for
+each, and print the metrics (no SITL, no MAVLink).
 
     python -m training.demo [--episodes 100] [--seed 0] [--record runs/ship/usv.csv]
 """
@@ -18,7 +19,7 @@ def run(episodes: int, seed: int, record: Path | None) -> list[dict]:
     scenarios = ["paper"] + ([f"csv:{record}"] if record is not None and record.exists() else [])
     summaries = []
     for scenario in scenarios:
-        for guidance in ("pid-rel", "pid-abs"):
+        for guidance in ("ppo", "pid-rel", "pid-abs"):
             t0 = time.perf_counter()
             infos, _ = run_episodes(guidance, scenario_config(scenario), episodes, seed)
             summary = summarise(infos, guidance=guidance, scenario=scenario, seed=seed)
@@ -29,7 +30,7 @@ def run(episodes: int, seed: int, record: Path | None) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="baseline landings in the VSQP ship-landing env")
+    parser = argparse.ArgumentParser(description="the shipped policy's and the baselines' landings in the VSQP env")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(

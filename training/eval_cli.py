@@ -21,6 +21,7 @@ from pathlib import Path
 
 import yaml
 
+from companion.guidance import GUIDANCE_NAMES
 from companion.policy import PolicyFileError
 from sitl.ship import RecordFormatError
 from training.env import env_config
@@ -54,7 +55,7 @@ def run(
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="vsqp-eval", description=__doc__.splitlines()[0])
-    p.add_argument("--guidance", required=True, help="ppo, ppo:PATH, pid-rel or pid-abs")
+    p.add_argument("--guidance", required=True, help=", ".join(GUIDANCE_NAMES))
     p.add_argument("--scenario", required=True, help="paper, spectral:HS,TP, seastate:N or csv:FILE")
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)

@@ -666,7 +666,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, help="run directory (default runs/<config name>)")
     parser.add_argument("--resume", type=Path, help="checkpoint model zip, or a policy file (.npz), to continue from")
-    parser.add_argument("--total-timesteps", type=int, help="override run.total_timesteps")
+    parser.add_argument(
+        "--total-timesteps",
+        type=int,
+        help="override run.total_timesteps: the first stage's steps (run.stages and a warm start come on top)",
+    )
     parser.add_argument("--seed", type=int, help="override run.seed")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
@@ -680,6 +684,9 @@ def main(argv: list[str] | None = None) -> int:
         overrides = {k: v for k, v in (("total_timesteps", args.total_timesteps), ("seed", args.seed)) if v is not None}
         if overrides:
             cfg = replace(cfg, run=replace(cfg.run, **overrides))
+        if args.total_timesteps is not None and cfg.run.stages:
+            more = sum(stage.timesteps for stage in cfg.run.stages)
+            print(f"vsqp-train: --total-timesteps is the first stage's; run.stages add {more:,} more steps")
     except ConfigError as exc:
         print(f"vsqp-train: {exc}", file=sys.stderr)
         return 2

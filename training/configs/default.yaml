@@ -1,4 +1,5 @@
-# The shipped default policy: PPO with the deck12-v1 observation (the paper's 9 values plus
+# The first default policy shipped (2026-12-13; the shipped one now comes from
+# training/configs/shipped.chain.yaml): PPO with the deck12-v1 observation (the paper's 9 values plus
 # deck heave velocity, deck heave acceleration and the vehicle's own vertical velocity),
 # domain-randomised ship motion (the paper's model and spectral seas of WMO sea states
 # 2-5) and vehicle-model perturbations (gain +-10 %, up to 0.1 s extra lag), and a
