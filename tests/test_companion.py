@@ -812,6 +812,38 @@ def test_beacon_stamps_mapped_onto_vehicle_time():
     assert max(abs(e) for e in errors[50:]) < 0.02
 
 
+def test_a_burst_of_beacon_fixes_is_not_taken_for_garbage():
+    """Fixes that were 0.3 s late, then a burst whose last one comes on time: each of the
+    burst is a new least delay, so each maps onto "now". The burst's fixes that add no
+    instant of their own are dropped and counted as such, not as rejected jumps; the
+    next fix maps on its own time again; and a fix older than the one before is rejected."""
+    comp, out = make()
+    world = World(comp)
+    world.start()
+    world.ship_alive = False
+    world.run(1.0)  # the vehicle clock settles on its rate
+    assert comp.clock.settled
+
+    def fix(raw_s, at_s):
+        comp.on_message(ship_msg(raw_s, world.pad[0], world.pad[1]), at_s)
+
+    for _ in range(20):
+        fix(world.t - 0.3, world.t)  # 0.3 s late
+        world.step(0.05)
+        world.step(0.05)
+    t = world.t
+    for lag in (0.2, 0.1, 0.0):  # a burst, all read now
+        fix(t - lag, t)
+    assert comp.ship.rejected == 0 and comp.counts["beacon_burst_dropped"] == 2
+    assert comp.ship.last.t_s == pytest.approx(t)
+    world.step(0.05)
+    world.step(0.05)
+    fix(world.t, world.t)  # on time: its own instant
+    assert comp.ship.rejected == 0 and comp.ship.last.t_s == pytest.approx(world.t)
+    fix(world.t - 1.0, world.t)  # older than the one before: a stray
+    assert comp.ship.rejected == 1
+
+
 def test_hold_is_a_velocity_target_that_stops_or_climbs_away_from_the_deck():
     comp, out = make()
     world = World(comp)
