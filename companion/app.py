@@ -392,6 +392,8 @@ class Companion:
         if mtype == "HEARTBEAT":
             if msg.type == mavlink.MAV_TYPE_SURFACE_BOAT:
                 self.seen["ship_heartbeat"] = now
+        elif mtype == "GLOBAL_POSITION_INT" and self.ship.origin is None:
+            pass  # no EKF origin yet to put the fix in local NED (asked for): not a fault, not counted
         elif mtype == "GLOBAL_POSITION_INT":
             # stamped by the beacon's clock mapped onto vehicle time, not by arrival
             raw = msg.time_boot_ms / 1000.0

@@ -813,15 +813,19 @@ def test_beacon_stamps_mapped_onto_vehicle_time():
 
 
 def test_a_burst_of_beacon_fixes_is_not_taken_for_garbage():
-    """Fixes that were 0.3 s late, then a burst whose last one comes on time: each of the
-    burst is a new least delay, so each maps onto "now". The burst's fixes that add no
+    """A fix before the EKF origin is known is ignored, not rejected. Fixes that were 0.3 s
+    late, then a burst whose last one comes on time: each of the burst is a new least
+    delay, so each maps onto "now". The burst's fixes that add no
     instant of their own are dropped and counted as such, not as rejected jumps; the
     next fix maps on its own time again; and a fix older than the one before is rejected."""
     comp, out = make()
     world = World(comp)
-    world.start()
+    world.feed(heartbeat())  # no GPS_GLOBAL_ORIGIN yet: nowhere to put a fix, and no fault either
     world.ship_alive = False
     world.run(1.0)  # the vehicle clock settles on its rate
+    comp.on_message(ship_msg(world.t, world.pad[0], world.pad[1]), world.t)
+    assert comp.ship.rejected == 0 and comp.ship.last is None
+    world.start()
     assert comp.clock.settled
 
     def fix(raw_s, at_s):
