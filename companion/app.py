@@ -186,7 +186,6 @@ class Companion:
         self.vehicle = VehicleEstimator(InnerLoopModel() if cfg.accel_model else None)
         self.ship = ShipEstimator()
         self.ship_clock = ClockOffset()
-        self._beacon_stamps: tuple[float, float] | None = None  # the newest beacon fix's stamp: its own, and mapped
         self.supervisor = Supervisor(cfg.limits, cfg.approach_height_m)
         self.hold_law = HoverHold(1)  # the approach: holds the point over the pad
         self.mode: int | None = None
@@ -396,21 +395,10 @@ class Companion:
             pass  # no EKF origin yet to put the fix in local NED (asked for): not a fault, not counted
         elif mtype == "GLOBAL_POSITION_INT":
             # stamped by the beacon's clock mapped onto vehicle time, not by arrival
-            raw = msg.time_boot_ms / 1000.0
-            stamp = self.ship_clock.to_local(raw, now)
-            last = self._beacon_stamps
-            newer = stamp is not None and last is not None and raw > last[0]
-            if newer and stamp <= last[1]:
-                # a newer fix mapped no later than the one before: the mapping's offset fell (a
-                # less delayed arrival, the end of a burst), not the beacon's clock; it is the
-                # beacon's step later, and no later than now
-                stamp = min(last[1] + (raw - last[0]), now)
-                if stamp <= last[1]:  # a burst's fixes all arrive "now": this one adds no instant of its own
-                    self.counts["beacon_burst_dropped"] += 1  # (not a fault: not counted as rejected)
-                    return
-            if stamp is not None:
-                stamp = min(stamp, now)
-                self._beacon_stamps = (raw, stamp)
+            stamp = self.ship_clock.to_local(msg.time_boot_ms / 1000.0, now)
+            if self.ship_clock.repeated:  # a burst's fix that adds no instant of its own: not a fault
+                self.counts["beacon_burst_dropped"] += 1
+                return
             ok = stamp is not None and self.ship.on_global_position(
                 stamp,
                 msg.lat / 1e7,

@@ -198,6 +198,11 @@ class ClockOffset:
     transport delay only ever adds, so the minimum is the delay-free offset, and stamped
     samples carry none of the arrival jitter (which a SITL's speed-up multiplies).
     A stamp that runs backwards (the other system rebooted) restarts the estimate.
+
+    A stamp newer than the one before is never mapped before it: when the offset falls (a
+    less delayed arrival, the end of a burst) it goes one of the other clock's steps after
+    it, and never after its arrival. A burst read at one instant can still map a newer
+    stamp onto the previous one's instant: :attr:`repeated` says so for the last call.
     """
 
     JUMP_S = 5.0  # a stamp this far off the mapping is a stray packet or a spoof...
@@ -207,9 +212,12 @@ class ClockOffset:
         self.window = window
         self._diffs: list[float] = []
         self._jumps = JumpConfirm(self.RESTART_SAMPLES)
+        self._last: tuple[float, float] | None = None  # the last stamp mapped: its own, and local
+        self.repeated = False  # the last stamp, though newer, mapped onto the instant of the one before
 
     def to_local(self, stamp_s: float, arrival_s: float) -> float | None:
         """The stamp on the local clock, or None for a stamp that jumps off the mapping."""
+        self.repeated = False
         if not finite(stamp_s, arrival_s):
             return None
         diff = arrival_s - stamp_s
@@ -222,7 +230,15 @@ class ClockOffset:
         self._diffs.append(diff)
         if len(self._diffs) > self.window:
             self._diffs.pop(0)
-        return stamp_s + min(self._diffs)
+        local = stamp_s + min(self._diffs)
+        last = self._last
+        if last is not None and stamp_s > last[0] and local <= last[1]:  # the offset fell, not the other clock
+            local = last[1] + (stamp_s - last[0])
+            self.repeated = min(local, arrival_s) <= last[1]
+        local = min(local, arrival_s)
+        if not self.repeated:  # (a repeat keeps the one before as the step's start)
+            self._last = (stamp_s, local)
+        return local
 
 
 def ned_from_body(roll: float, pitch: float, yaw: float) -> np.ndarray:
