@@ -40,7 +40,9 @@ ppo         a trained policy file (``companion.policy``): builds the observation
             ``deck_crest`` layout it keeps a :class:`~vsqp_common.crest_fit.CrestTracker`
             fed the pad it is shown, a sample each step (``CREST_SAMPLE_S``); a file whose
             ``base`` is ``crest-hold-v1`` adds its network's command to :class:`CrestHover`'s
-            on that tracker (:func:`make_base`, :func:`add_base`).
+            on that tracker (:func:`make_base`, :func:`add_base`); a file whose
+            ``approach`` is ``calm-fast-v1`` flies the descent's first metres over a calm
+            deck with :class:`CalmApproach` instead of its network.
 ==========  =========================================================================
 """
 
@@ -209,6 +211,7 @@ class PpoGuidance:
         self._crest = CrestTracker(n, CREST_SAMPLE_S, SCHEDULES[layout.crest_fit]) if layout.has("deck_crest") else None
         self._crest_now = np.zeros((n, 2))  # the crest features of the last observation
         self.base = make_base(policy.base, n, self._crest)
+        self.approach = CalmApproach(n) if policy.approach == "calm-fast-v1" else None
 
     def reset(self, index: np.ndarray | slice) -> None:
         self._sent[index] = 0.0
@@ -217,6 +220,8 @@ class PpoGuidance:
             self._crest.reset(index)
         if self.base is not None:
             self.base.reset(index)
+        if self.approach is not None:
+            self.approach.reset(index)
 
     def observe(self, k: Kinematics) -> np.ndarray:
         crest = None
@@ -229,10 +234,74 @@ class PpoGuidance:
         accel = fly_horizontal(self.policy.horizontal, obs, action_to_accel(self.policy.act(obs)))
         if self.base is not None:
             accel = add_base(accel, self.base.accel_on(k, *self._crest_now.T, dt_s))
+        if self.approach is not None:
+            accel = self.approach.command(k, accel, self._crest)
         self._sent[:, 1:] = self._sent[:, :-1]
         self._sent[:, 0] = accel
         self._elapsed_s += dt_s
         return accel
+
+
+@dataclass
+class CalmApproach:
+    """A policy file's approach law ``calm-fast-v1`` (``companion.observation.APPROACH_LAWS``):
+    over a calm deck, the descent's vertical axis down to ``handover_m`` over the pad.
+
+    The shipped network comes down from 10 m at about 0.4 m/s per metre of height, the
+    same over every deck: 6 s to 2.5 m. Over a deck whose heave has a standard deviation
+    under ``calm_sigma_m`` (the measured records, 0.05-0.10 m; the paper's model and sea
+    states 3-5 are above it) the deck's motion is small against that height, and this law
+    flies a braking curve instead: a descent rate relative to the pad of
+    ``sqrt(handover_m_s^2 + 2 brake_m_s2 (h - handover_m))``, at most ``max_rate_m_s``,
+    tracked with the deck's acceleration fed forward. The network flies from
+    ``handover_m`` on, and from the first step where the deck is not calm; the handover
+    is for good. The deck is judged on the policy's own crest tracker after
+    ``min_seen_s`` of it (the network flies before). Not trained: the network meets the
+    handover at the rate it descends there itself. Horizontal: the network's command."""
+
+    n: int
+    calm_sigma_m: float = 0.1
+    min_seen_s: float = 2.0
+    handover_m: float = 4.0
+    handover_m_s: float = 1.4
+    brake_m_s2: float = 0.8
+    max_rate_m_s: float = 2.5
+    kd_1_s: float = 3.0
+    name: str = "calm-fast-v1"
+
+    def __post_init__(self) -> None:
+        self._handed_over = np.zeros(self.n, dtype=bool)
+
+    @property
+    def handed_over(self) -> np.ndarray:
+        """Which vehicles the network flies for the rest of the descent."""
+        return self._handed_over.copy()
+
+    def reset(self, index: np.ndarray | slice) -> None:
+        self._handed_over[index] = False
+
+    def flying(self, k: Kinematics, tracker: CrestTracker) -> np.ndarray:
+        """Which vehicles this law flies this step, the deck seen on ``tracker`` (fed this
+        step's pad): a calm deck, the vehicle above the handover height, never handed over
+        before. Called once a step (it hands over for good)."""
+        height = k.pad_pos_ned_m[:, D] - k.vehicle_pos_ned_m[:, D]
+        seen = tracker.count * tracker.dt_s >= self.min_seen_s - 1e-9
+        self._handed_over |= (height <= self.handover_m) | (seen & ~(tracker.spread() < self.calm_sigma_m))
+        return seen & ~self._handed_over
+
+    def command(self, k: Kinematics, accel: np.ndarray, tracker: CrestTracker) -> np.ndarray:
+        """``accel`` (the network's command) with the vertical axis flown by this law where
+        it flies (:meth:`flying`)."""
+        flies = self.flying(k, tracker)
+        if not flies.any():
+            return accel
+        height = k.pad_pos_ned_m[:, D] - k.vehicle_pos_ned_m[:, D]
+        rate = np.sqrt(self.handover_m_s**2 + 2.0 * self.brake_m_s2 * np.maximum(height - self.handover_m, 0.0))
+        rel_down = k.vehicle_vel_ned_m_s[:, D] - k.pad_vel_ned_m_s[:, D]
+        down = self.kd_1_s * (np.minimum(rate, self.max_rate_m_s) - rel_down) + k.pad_accel_ned_m_s2[:, D]
+        out = accel.copy()
+        out[flies, D] = np.clip(down[flies], -ACCEL_LIMIT_NED_M_S2[D], ACCEL_LIMIT_NED_M_S2[D])
+        return out
 
 
 @dataclass

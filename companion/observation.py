@@ -136,6 +136,22 @@ lands, and its exploration noise is corrected by the law's own loops.
                    50 ms link; this one few (docs/training_log.md)
 =================  ============================================================================
 
+Approach law (``APPROACH_LAWS``)
+--------------------------------
+A policy file may name a law that flies the vertical axis of the descent from 10 m down to
+a handover height, and only over a calm deck (``approach``). It is a flight law, not trained:
+the network flies every other step, and is shown the commands the law sent as its own last
+ones (they are the ones in flight).
+
+==================  ===========================================================================
+``none``            the network from the start (every file before 2026-12-18)
+``calm-fast-v1``    ``companion.guidance.CalmApproach``: where the deck's heave seen so far (2 s
+                    at least, on the layout's crest tracker) has a standard deviation under 0.1 m,
+                    a braking-curve descent to 4 m over the pad, reached at 1.4 m/s; the
+                    network from there, or at once when the deck is not calm. A ``deck_crest``
+                    layout only. The measured records land 1.0-1.4 s sooner (docs/training_log.md)
+==================  ===========================================================================
+
 Why ``pd-v1``: the policies trained on all three axes hold the vehicle 0.13-0.18 m off
 the pad centre at touchdown (mean ``d_xy``; ``pid-rel`` 0.0002), a bias that a 5x larger
 touchdown penalty on the offset did not move (docs/training_log.md): a 64x64 network
@@ -323,6 +339,19 @@ def check_base(base: str, layout: str, horizontal: str) -> str:
     if base != "none" and horizontal != "policy":
         raise ValueError(f"base {base} flies every axis; horizontal must be policy, not {horizontal}")
     return base
+
+
+APPROACH_LAWS = ("none", "calm-fast-v1")
+
+
+def check_approach(approach: str, layout: str) -> str:
+    """``approach`` if it is one of ``APPROACH_LAWS`` and ``layout`` suits it (the law reads
+    the deck's heave from the layout's crest tracker), else a ValueError naming it."""
+    if approach not in APPROACH_LAWS:
+        raise ValueError(f"unknown approach law {approach!r}; known: {', '.join(APPROACH_LAWS)}")
+    if approach != "none" and not get_layout(layout).has("deck_crest"):
+        raise ValueError(f"approach law {approach} needs a deck_crest layout, not {layout}")
+    return approach
 
 
 def check_horizontal(horizontal: str) -> str:

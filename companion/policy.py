@@ -28,6 +28,10 @@ key                    content
                        the law's acceleration plus the action's, clipped), ``none``
                        (absent) or ``crest-hold-v1`` (``companion.observation.BASE_LAWS``).
                        Since 2026-12-18.
+``approach``           optional: a flight law for the descent's first metres over a calm
+                       deck, ``none`` (absent) or ``calm-fast-v1``
+                       (``companion.observation.APPROACH_LAWS``). Not trained; set by
+                       ``python -m training.approach``. Since 2026-12-18 (later).
 =====================  ==============================================================
 
 The forward pass is SB3's deterministic ``predict``: normalise, MLP, action mean,
@@ -49,6 +53,7 @@ from companion.observation import (
     ACCEL_LIMIT_NED_M_S2,
     ACTION_DIM,
     REL_POS,
+    check_approach,
     check_base,
     check_horizontal,
     get_layout,
@@ -88,11 +93,14 @@ class Policy:
     """Added to the relative position N and E the network is shown (the module's table)."""
     base: str = "none"
     """The guidance law the action is added to (``companion.observation.BASE_LAWS``)."""
+    approach: str = "none"
+    """The flight law of the descent over a calm deck (``companion.observation.APPROACH_LAWS``)."""
 
     def __post_init__(self) -> None:
         try:
             check_horizontal(self.horizontal)
             check_base(self.base, self.layout, self.horizontal)
+            check_approach(self.approach, self.layout)
         except ValueError as exc:
             raise PolicyFileError(f"{self.path}: {exc}") from None
         size = get_layout(self.layout).size
@@ -123,12 +131,15 @@ class Policy:
 
     @property
     def identity(self) -> str:
-        """Which policy flies: its training config's digest, and its trim where it has one
-        (a trimmed file's network flies the same, elsewhere over the pad)."""
-        if self.trim_rel_pos_m == NO_TRIM:
-            return self.config_digest
-        n, e = self.trim_rel_pos_m
-        return f"{self.config_digest} trim {n:+.4f} {e:+.4f}"
+        """Which policy flies: its training config's digest, its trim and its approach law where
+        it has them (a trimmed file's network flies the same, elsewhere over the pad)."""
+        out = self.config_digest
+        if self.trim_rel_pos_m != NO_TRIM:
+            n, e = self.trim_rel_pos_m
+            out += f" trim {n:+.4f} {e:+.4f}"
+        if self.approach != "none":
+            out += f" approach {self.approach}"
+        return out
 
     @property
     def obs_centre(self) -> np.ndarray:
@@ -174,6 +185,8 @@ def save_policy(path: str | Path, policy: Policy) -> Path:
     }
     if policy.base != "none":
         arrays["base"] = np.array(policy.base)
+    if policy.approach != "none":
+        arrays["approach"] = np.array(policy.approach)
     if policy.trim_rel_pos_m != NO_TRIM:
         arrays["trim_rel_pos_m"] = np.asarray(policy.trim_rel_pos_m, dtype=np.float64)
     if policy.log_std is not None:
@@ -235,6 +248,7 @@ def load_policy(path: str | Path = SHIPPED_POLICY) -> Policy:
             log_std=data["log_std"].astype(np.float64) if "log_std" in data else None,
             horizontal=str(data["horizontal"]) if "horizontal" in data else "policy",
             base=str(data["base"]) if "base" in data else "none",
+            approach=str(data["approach"]) if "approach" in data else "none",
             trim_rel_pos_m=tuple(np.atleast_1d(data["trim_rel_pos_m"]).tolist())
             if "trim_rel_pos_m" in data
             else NO_TRIM,

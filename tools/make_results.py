@@ -214,6 +214,11 @@ def main(argv: list[str] | None = None) -> int:
     shipped = load_policy(args.policy)
     trim = shipped.trim_rel_pos_m
     trimmed = f", horizontal trim N {trim[0]:+.4f} E {trim[1]:+.4f} m (`training/trim.py`)" if any(trim) else ""
+    if shipped.approach != "none":  # a flight law, not the network's: the report says it flew
+        trimmed += (
+            f", approach law `{shipped.approach}` (`companion.guidance.CalmApproach`: the descent to 4 m "
+            "over a calm deck, `training/approach.py`)"
+        )
     lines.append(
         f"Policy: `{args.policy}`{trimmed}. {args.episodes} episodes per scenario, seed {args.seed}; every "
         "guidance law meets the same episodes. Metrics as DESIGN.md (touchdown at <= 0.1 m above "

@@ -11,7 +11,8 @@ At each guidance step of ``DIR/guidance.csv``:
   the order and at the wall times they arrived, through :class:`companion.app.Companion`
   (its estimators, its clock) and building it at the step's vehicle time with the
   commands logged before it. The replay is checked by the policy's command on it, which
-  must be the one logged (``replayed_command_rms``);
+  must be the one logged (``replayed_command_rms``; over the steps the network flew, not
+  those of the file's approach law, ``approach_steps``);
 - **the env's observation of the same instant**, from the truth: the vehicle and the pad
   at that vehicle time, the pad's velocity in whole cm/s, its acceleration from the env's
   ``PadAccelFilter`` fed every 0.1 s, the heave history from the truth, the same commands;
@@ -42,7 +43,7 @@ from pymavlink import mavutil
 
 from companion.app import Companion, CompanionConfig
 from companion.estimator import PadAccelFilter
-from companion.guidance import CREST_SAMPLE_S, Kinematics, PpoGuidance
+from companion.guidance import CREST_SAMPLE_S, CalmApproach, Kinematics, PpoGuidance
 from companion.observation import (
     ACCEL_LIMIT_NED_M_S2,
     CMD_HISTORY,
@@ -151,7 +152,8 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
     sent = np.zeros((len(logged), CMD_HISTORY, 3))
     for j in range(CMD_HISTORY):
         sent[j + 1 :, j] = logged[: len(logged) - j - 1]
-    rows, seen_obs, fix_age, pad_err = [], [], [], []
+    rows, seen_obs, fix_age, pad_err, flew = [], [], [], [], []
+    approach = CalmApproach(1) if policy.approach != "none" else None  # its steps are not the network's
     crest = lay.has("deck_crest")
     seen_deck = CrestTracker(1, CREST_SAMPLE_S, SCHEDULES[lay.crest_fit]) if crest else None  # as PpoGuidance keeps it
     i = 0
@@ -163,6 +165,7 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
         if kin is not None:
             rows.append(k)
             fitted = None if seen_deck is None else seen_deck.update(-kin.pad_pos_ned_m[:, 2])
+            flew.append(approach is not None and bool(approach.flying(kin, seen_deck)[0]))
             seen_obs.append(build_observation(lay, *kin, sent[k : k + 1], np.array([DT_S * k]), deck_crest=fitted)[0])
             fix_age.append(now - comp.ship.last.t_s)
             pad_err.append(kin.pad_vel_ned_m_s[0, 2] - np.interp(now, tr["t_s"], tr["pad_vel_d"]))
@@ -182,6 +185,7 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
     env_obs = build_observation(lay, *env_k, sent[idx], DT_S * idx.astype(float), deck_crest=env_fitted)
     obs = np.array(seen_obs, dtype=np.float32)
     cmd_seen, cmd_env = command_of(policy, obs), command_of(policy, env_obs)
+    network = ~np.array(flew) if not all(flew) else np.ones(len(flew), dtype=bool)  # the steps its network flew
     rms = lambda x: dict(zip(AXES, np.sqrt(np.mean(x**2, axis=0)).round(4).tolist(), strict=True))  # noqa: E731
     swapped = {}
     for name, _, _ in lay.fields:
@@ -210,7 +214,8 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
         "steps": len(idx),
         "policy": policy.path,
         "accel_model": cfg.accel_model,
-        "replayed_command_rms": rms(cmd_seen - logged[idx]),
+        "replayed_command_rms": rms((cmd_seen - logged[idx])[network]),
+        "approach_steps": int(np.count_nonzero(flew)),
         "command_rms": rms(cmd_seen - cmd_env),
         "field_rms": {
             name: round(float(np.sqrt(np.mean((obs - env_obs)[:, lay.slice(name)] ** 2))), 4)

@@ -164,6 +164,15 @@ class CrestTracker:
             out[early, 1] = NOT_FITTED_RMS_M
         return out
 
+    def spread(self) -> np.ndarray:
+        """``(n,)``: the standard deviation (m) of each deck's positions since its reset, the
+        memory's worth at most (0 before any)."""
+        seen = np.minimum(self.count, len(self.buf))
+        mask = np.arange(len(self.buf))[:, None] < seen
+        k = np.maximum(seen, 1)
+        mean = np.where(mask, self.buf, 0.0).sum(axis=0) / k
+        return np.sqrt(np.where(mask, (self.buf - mean) ** 2, 0.0).sum(axis=0) / k)
+
     def _fit(self, rows: np.ndarray) -> np.ndarray:
         buf = self.buf[:, rows]
         count = self.count[rows]
