@@ -52,6 +52,7 @@ bench: $(STAMP)
 # The shipped policy's recipe from scratch, in one command (training/configs/shipped.chain.yaml).
 train: $(STAMP)
 	$(PY) -m training.train --config training/configs/shipped.chain.yaml --out runs/shipped --no-progress
+	$(PY) -m training.descent --policy runs/shipped/policy.npz  # the shipped file's descent law (not trained)
 
 results: $(STAMP) data
 	$(PY) -m tools.make_results

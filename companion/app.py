@@ -140,15 +140,16 @@ class Touchdown:
     impact_from: str = "relative state"  # or "velocity jump" (Companion._judge_impact)
 
 
-TRACE_FIELDS = ("t_s", *STATE_FIELDS)
+TRACE_FIELDS = ("t_s", *STATE_FIELDS, "descent_law")
 
 
-def guidance_row(now_s: float, k: Kinematics, accel: np.ndarray) -> dict[str, float]:
+def guidance_row(now_s: float, k: Kinematics, accel: np.ndarray, descent_law: bool = False) -> dict[str, float]:
     """One guidance step as the flight log's ``guidance.csv`` keeps it (``TRACE_FIELDS``):
     the vehicle time, the state the law was given (NED: vehicle and pad position, velocity
-    and acceleration) and the acceleration sent."""
+    and acceleration), the acceleration sent, and 1 where a policy file's descent law
+    (``companion.guidance.CalmDescent``) flew its vertical axis, else 0."""
     values = np.concatenate([np.ravel(x[0]) for x in (*k[:6], accel[None])])
-    return dict(zip(TRACE_FIELDS, (now_s, *values.tolist()), strict=True))
+    return dict(zip(TRACE_FIELDS, (now_s, *values.tolist(), float(descent_law)), strict=True))
 
 
 IMU_STAMP_WINDOW_S = (1.0, 0.05)  # before, after the arrival
@@ -741,6 +742,9 @@ class Companion:
         if check.verdict == Verdict.HOLD:
             self._say_hold(check.reason, now)
             self._send_velocity(self.hold_velocity(k), now)
+            descent = getattr(self.law, "descent", None)  # a policy file's descent law: its fast
+            if phase == Phase.LANDING and descent is not None:  # descent does not resume after a hold
+                descent.hand_over(slice(None))
             return
         self._hold_said = None
         assert k is not None
@@ -757,7 +761,9 @@ class Companion:
             if not np.all(np.isfinite(accel)):
                 self._abort(now, "non-finite action")
                 return
-            self.trace(guidance_row(now, seen, accel))  # stamped before it leaves
+            descent = getattr(self.law, "descent", None)
+            flew = descent is not None and bool(descent.flew[0])
+            self.trace(guidance_row(now, seen, accel, flew))  # stamped before it leaves
             self._send(accel, now)
             self.trajectory.append(
                 (now - (self.guidance_start_s or now), float(-rel[2]), float(k.vehicle_vel_ned_m_s[0, 2]))
@@ -1301,5 +1307,8 @@ class Companion:
         out["round_trip_s"] = self.round_trip.estimate_s()  # TIMESYNC, vehicle seconds (None: no echo)
         out["lead_s"] = self.lead_s()
         out["accel_model"] = self.cfg.accel_model  # the acceleration carried by the inner-loop model
+        # the landing's seconds flown by the policy file's descent law (None: the law flown has none)
+        descent = getattr(self.law, "descent", None)
+        out["descent_law_s"] = None if descent is None else float(descent.flown_steps[0]) / self.cfg.rate_hz
         out["messages"] = dict(self.counts, rejected_vehicle=self.vehicle.rejected, rejected_ship=self.ship.rejected)
         return out

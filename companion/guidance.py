@@ -41,8 +41,8 @@ ppo         a trained policy file (``companion.policy``): builds the observation
             fed the pad it is shown, a sample each step (``CREST_SAMPLE_S``); a file whose
             ``base`` is ``crest-hold-v1`` adds its network's command to :class:`CrestHover`'s
             on that tracker (:func:`make_base`, :func:`add_base`); a file whose
-            ``approach`` is ``calm-fast-v1`` flies the descent's first metres over a calm
-            deck with :class:`CalmApproach` instead of its network.
+            ``descent`` is ``calm-fast-v1`` flies the descent's first metres over a calm
+            deck with :class:`CalmDescent` instead of its network (:func:`make_descent`).
 ==========  =========================================================================
 """
 
@@ -199,7 +199,8 @@ class HoverHold:
 class PpoGuidance:
     """A trained policy as a guidance law. Its memory: for the ``cmd`` layouts the last
     ``CMD_HISTORY`` commands it gave each vehicle, for the ``t`` layouts the time it has
-    guided each (both zero after ``reset``; each call of ``accel`` is a step of ``dt_s``)."""
+    guided each, for a file with a descent law that law's handover (all cleared by
+    ``reset``; each call of ``accel`` is a step of ``dt_s``)."""
 
     def __init__(self, policy: Policy, n: int = 1):
         self.policy = policy
@@ -211,7 +212,7 @@ class PpoGuidance:
         self._crest = CrestTracker(n, CREST_SAMPLE_S, SCHEDULES[layout.crest_fit]) if layout.has("deck_crest") else None
         self._crest_now = np.zeros((n, 2))  # the crest features of the last observation
         self.base = make_base(policy.base, n, self._crest)
-        self.approach = CalmApproach(n) if policy.approach == "calm-fast-v1" else None
+        self.descent = make_descent(policy.descent, n)
 
     def reset(self, index: np.ndarray | slice) -> None:
         self._sent[index] = 0.0
@@ -220,8 +221,8 @@ class PpoGuidance:
             self._crest.reset(index)
         if self.base is not None:
             self.base.reset(index)
-        if self.approach is not None:
-            self.approach.reset(index)
+        if self.descent is not None:
+            self.descent.reset(index)
 
     def observe(self, k: Kinematics) -> np.ndarray:
         crest = None
@@ -234,8 +235,8 @@ class PpoGuidance:
         accel = fly_horizontal(self.policy.horizontal, obs, action_to_accel(self.policy.act(obs)))
         if self.base is not None:
             accel = add_base(accel, self.base.accel_on(k, *self._crest_now.T, dt_s))
-        if self.approach is not None:
-            accel = self.approach.command(k, accel, self._crest)
+        if self.descent is not None:
+            accel = self.descent.command(k, accel, self._crest)
         self._sent[:, 1:] = self._sent[:, :-1]
         self._sent[:, 0] = accel
         self._elapsed_s += dt_s
@@ -243,25 +244,32 @@ class PpoGuidance:
 
 
 @dataclass
-class CalmApproach:
-    """A policy file's approach law ``calm-fast-v1`` (``companion.observation.APPROACH_LAWS``):
+class CalmDescent:
+    """A policy file's descent law ``calm-fast-v1`` (``companion.observation.DESCENT_LAWS``):
     over a calm deck, the descent's vertical axis down to ``handover_m`` over the pad.
 
-    The shipped network comes down from 10 m at about 0.4 m/s per metre of height, the
-    same over every deck: 6 s to 2.5 m. Over a deck whose heave has a standard deviation
-    under ``calm_sigma_m`` (the measured records, 0.05-0.10 m; the paper's model and sea
-    states 3-5 are above it) the deck's motion is small against that height, and this law
-    flies a braking curve instead: a descent rate relative to the pad of
-    ``sqrt(handover_m_s^2 + 2 brake_m_s2 (h - handover_m))``, at most ``max_rate_m_s``,
-    tracked with the deck's acceleration fed forward. The network flies from
-    ``handover_m`` on, and from the first step where the deck is not calm; the handover
-    is for good. The deck is judged on the policy's own crest tracker after
-    ``min_seen_s`` of it (the network flies before). Not trained: the network meets the
-    handover at the rate it descends there itself. Horizontal: the network's command."""
+    The shipped network comes down from 10 m in the same profile over every deck: about
+    6 s to 2.5 m, 8 more for the rest. Over a deck whose heave has a standard deviation
+    under ``calm_sigma_m`` (the measured records, 0.05-0.10 m) the deck's motion is small
+    against that height, and this law flies a braking curve instead: a descent rate
+    relative to the pad of ``sqrt(handover_m_s^2 + 2 brake_m_s2 (h - handover_m))``, at
+    most ``max_rate_m_s``, tracked with the curve's own deceleration and the deck's
+    acceleration fed forward, so the vehicle reaches ``handover_m`` at about
+    ``handover_m_s``, the rate the network descends at there itself. The network flies
+    from ``handover_m`` on, and from the first step where the deck is not calm; the
+    handover is for good, and so is a :meth:`hand_over` (the companion's hold on stale
+    data). The deck is judged on the policy's own crest tracker once it holds
+    ``min_samples`` positions (0.1 s apart: 1.9 s of deck; the network flies before).
+
+    The paper's model and sea states 3-5 deviate more than ``calm_sigma_m``, but not always
+    over their first samples: a sinusoid of 0.75 m at 0.125 Hz reads calm over 20 samples
+    from 16 % of its phases. The law then flies until the deviation passes ``calm_sigma_m``
+    or the vehicle reaches ``handover_m``; on the validation episodes that cost no landing
+    (docs/training_log.md). Horizontal: the network's command."""
 
     n: int
     calm_sigma_m: float = 0.1
-    min_seen_s: float = 2.0
+    min_samples: int = 20
     handover_m: float = 4.0
     handover_m_s: float = 1.4
     brake_m_s2: float = 0.8
@@ -271,37 +279,73 @@ class CalmApproach:
 
     def __post_init__(self) -> None:
         self._handed_over = np.zeros(self.n, dtype=bool)
+        self._flown = np.zeros(self.n, dtype=int)
+        self._flew = np.zeros(self.n, dtype=bool)
 
     @property
     def handed_over(self) -> np.ndarray:
         """Which vehicles the network flies for the rest of the descent."""
         return self._handed_over.copy()
 
+    @property
+    def flown_steps(self) -> np.ndarray:
+        """How many steps this law flew each vehicle since its reset."""
+        return self._flown.copy()
+
+    @property
+    def flew(self) -> np.ndarray:
+        """Which vehicles this law flew at the last step (:meth:`flying`)."""
+        return self._flew.copy()
+
     def reset(self, index: np.ndarray | slice) -> None:
         self._handed_over[index] = False
+        self._flown[index] = 0
+        self._flew[index] = False
+
+    def hand_over(self, index: np.ndarray | slice) -> None:
+        """Give the vehicles ``index`` to the network for the rest of the descent."""
+        self._handed_over[index] = True
+        self._flew[index] = False
 
     def flying(self, k: Kinematics, tracker: CrestTracker) -> np.ndarray:
         """Which vehicles this law flies this step, the deck seen on ``tracker`` (fed this
         step's pad): a calm deck, the vehicle above the handover height, never handed over
         before. Called once a step (it hands over for good)."""
         height = k.pad_pos_ned_m[:, D] - k.vehicle_pos_ned_m[:, D]
-        seen = tracker.count * tracker.dt_s >= self.min_seen_s - 1e-9
-        self._handed_over |= (height <= self.handover_m) | (seen & ~(tracker.spread() < self.calm_sigma_m))
-        return seen & ~self._handed_over
+        seen = tracker.count >= self.min_samples
+        calm = tracker.spread() < self.calm_sigma_m  # NaN (a garbage pad position): not calm
+        self._handed_over |= (height <= self.handover_m) | (seen & ~calm)
+        self._flew = seen & ~self._handed_over
+        self._flown += self._flew
+        return self._flew.copy()
 
     def command(self, k: Kinematics, accel: np.ndarray, tracker: CrestTracker) -> np.ndarray:
         """``accel`` (the network's command) with the vertical axis flown by this law where
-        it flies (:meth:`flying`)."""
+        it flies (:meth:`flying`). A non-finite network command stays non-finite, for the
+        companion to refuse."""
         flies = self.flying(k, tracker)
         if not flies.any():
             return accel
         height = k.pad_pos_ned_m[:, D] - k.vehicle_pos_ned_m[:, D]
-        rate = np.sqrt(self.handover_m_s**2 + 2.0 * self.brake_m_s2 * np.maximum(height - self.handover_m, 0.0))
         rel_down = k.vehicle_vel_ned_m_s[:, D] - k.pad_vel_ned_m_s[:, D]
-        down = self.kd_1_s * (np.minimum(rate, self.max_rate_m_s) - rel_down) + k.pad_accel_ned_m_s2[:, D]
+        rate = np.sqrt(self.handover_m_s**2 + 2.0 * self.brake_m_s2 * np.maximum(height - self.handover_m, 0.0))
+        braking = rate < self.max_rate_m_s  # on the curve, whose rate falls at brake * rel_down / rate
+        feed = np.where(braking, -self.brake_m_s2 * rel_down / rate, 0.0)
+        down = self.kd_1_s * (np.minimum(rate, self.max_rate_m_s) - rel_down) + feed + k.pad_accel_ned_m_s2[:, D]
+        down = np.where(np.isfinite(accel).all(axis=1), down, np.nan)
         out = accel.copy()
         out[flies, D] = np.clip(down[flies], -ACCEL_LIMIT_NED_M_S2[D], ACCEL_LIMIT_NED_M_S2[D])
         return out
+
+
+def make_descent(name: str, n: int) -> CalmDescent | None:
+    """A policy's descent law (``companion.observation.DESCENT_LAWS``) for ``n`` vehicles;
+    None for ``none``."""
+    if name == "none":
+        return None
+    if name != "calm-fast-v1":
+        raise ValueError(f"unknown descent law {name!r}")
+    return CalmDescent(n)
 
 
 @dataclass

@@ -136,20 +136,20 @@ lands, and its exploration noise is corrected by the law's own loops.
                    50 ms link; this one few (docs/training_log.md)
 =================  ============================================================================
 
-Approach law (``APPROACH_LAWS``)
---------------------------------
-A policy file may name a law that flies the vertical axis of the descent from 10 m down to
-a handover height, and only over a calm deck (``approach``). It is a flight law, not trained:
-the network flies every other step, and is shown the commands the law sent as its own last
-ones (they are the ones in flight).
+Descent law (``DESCENT_LAWS``)
+------------------------------
+A policy file may name a law that flies the vertical axis of the landing's first metres,
+and only over a calm deck (``descent``). It is a flight law, not trained: the network
+flies all the other steps and axes, and is shown the commands the law sent as its own
+last ones (they are the ones in flight).
 
 ==================  ===========================================================================
-``none``            the network from the start (every file before 2026-12-18)
-``calm-fast-v1``    ``companion.guidance.CalmApproach``: where the deck's heave seen so far (2 s
-                    at least, on the layout's crest tracker) has a standard deviation under 0.1 m,
-                    a braking-curve descent to 4 m over the pad, reached at 1.4 m/s; the
+``none``            the network throughout (every file before 2026-12-18)
+``calm-fast-v1``    ``companion.guidance.CalmDescent``: once the layout's crest tracker holds 20
+                    samples (1.9 s of deck), and where their standard deviation is under 0.1 m, a
+                    braking-curve descent to 4 m over the pad, reached at about 1.4 m/s; the
                     network from there, or at once when the deck is not calm. A ``deck_crest``
-                    layout only. The measured records land 1.0-1.4 s sooner (docs/training_log.md)
+                    layout only. The measured records land 0.5-0.6 s sooner (docs/training_log.md)
 ==================  ===========================================================================
 
 Why ``pd-v1``: the policies trained on all three axes hold the vehicle 0.13-0.18 m off
@@ -341,17 +341,17 @@ def check_base(base: str, layout: str, horizontal: str) -> str:
     return base
 
 
-APPROACH_LAWS = ("none", "calm-fast-v1")
+DESCENT_LAWS = ("none", "calm-fast-v1")
 
 
-def check_approach(approach: str, layout: str) -> str:
-    """``approach`` if it is one of ``APPROACH_LAWS`` and ``layout`` suits it (the law reads
+def check_descent(descent: str, layout: str) -> str:
+    """``descent`` if it is one of ``DESCENT_LAWS`` and ``layout`` suits it (the law reads
     the deck's heave from the layout's crest tracker), else a ValueError naming it."""
-    if approach not in APPROACH_LAWS:
-        raise ValueError(f"unknown approach law {approach!r}; known: {', '.join(APPROACH_LAWS)}")
-    if approach != "none" and not get_layout(layout).has("deck_crest"):
-        raise ValueError(f"approach law {approach} needs a deck_crest layout, not {layout}")
-    return approach
+    if descent not in DESCENT_LAWS:
+        raise ValueError(f"unknown descent law {descent!r}; known: {', '.join(DESCENT_LAWS)}")
+    if descent != "none" and not get_layout(layout).has("deck_crest"):
+        raise ValueError(f"descent law {descent} needs a deck_crest layout, not {layout}")
+    return descent
 
 
 def check_horizontal(horizontal: str) -> str:

@@ -28,19 +28,22 @@ key                    content
                        the law's acceleration plus the action's, clipped), ``none``
                        (absent) or ``crest-hold-v1`` (``companion.observation.BASE_LAWS``).
                        Since 2026-12-18.
-``approach``           optional: a flight law for the descent's first metres over a calm
+``descent``            optional: a flight law for the descent's first metres over a calm
                        deck, ``none`` (absent) or ``calm-fast-v1``
-                       (``companion.observation.APPROACH_LAWS``). Not trained; set by
-                       ``python -m training.approach``. Since 2026-12-18 (later).
+                       (``companion.observation.DESCENT_LAWS``). Not trained; set by
+                       ``python -m training.descent``. Since 2026-12-18 (later).
 =====================  ==============================================================
 
 The forward pass is SB3's deterministic ``predict``: normalise, MLP, action mean,
 clip to [-1, 1]. A file whose layout or action scaling the companion does not
-provide is refused with a :class:`PolicyFileError` naming the file and the problem.
+provide, or that holds an entry the table does not name (one that would change how it
+flies, read by a later companion), is refused with a :class:`PolicyFileError` naming the
+file and the problem.
 """
 
 from __future__ import annotations
 
+import re
 import tokenize
 import zipfile
 import zlib
@@ -53,13 +56,19 @@ from companion.observation import (
     ACCEL_LIMIT_NED_M_S2,
     ACTION_DIM,
     REL_POS,
-    check_approach,
     check_base,
+    check_descent,
     check_horizontal,
     get_layout,
 )
 
 FORMAT = "vsqp-policy-v1"
+KEYS = frozenset(
+    ("format", "layout", "activation", "obs_mean", "obs_var", "obs_clip", "obs_eps", "accel_limit")
+    + ("config_digest", "config_json", "log_std", "horizontal", "trim_rel_pos_m", "base", "descent")
+)
+"""Every entry of the module's table but the layers; a file with another is refused."""
+LAYER_KEY = re.compile(r"[wb][0-9]+")
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
 SHIPPED_POLICY = Path(__file__).resolve().parent / "policies" / "default.npz"
 TRIM_LIMIT_M = 0.5  # a larger horizontal trim is not a trim: the file is refused
@@ -93,14 +102,14 @@ class Policy:
     """Added to the relative position N and E the network is shown (the module's table)."""
     base: str = "none"
     """The guidance law the action is added to (``companion.observation.BASE_LAWS``)."""
-    approach: str = "none"
-    """The flight law of the descent over a calm deck (``companion.observation.APPROACH_LAWS``)."""
+    descent: str = "none"
+    """The flight law of the descent over a calm deck (``companion.observation.DESCENT_LAWS``)."""
 
     def __post_init__(self) -> None:
         try:
             check_horizontal(self.horizontal)
             check_base(self.base, self.layout, self.horizontal)
-            check_approach(self.approach, self.layout)
+            check_descent(self.descent, self.layout)
         except ValueError as exc:
             raise PolicyFileError(f"{self.path}: {exc}") from None
         size = get_layout(self.layout).size
@@ -131,14 +140,14 @@ class Policy:
 
     @property
     def identity(self) -> str:
-        """Which policy flies: its training config's digest, its trim and its approach law where
+        """Which policy flies: its training config's digest, its trim and its descent law where
         it has them (a trimmed file's network flies the same, elsewhere over the pad)."""
         out = self.config_digest
         if self.trim_rel_pos_m != NO_TRIM:
             n, e = self.trim_rel_pos_m
             out += f" trim {n:+.4f} {e:+.4f}"
-        if self.approach != "none":
-            out += f" approach {self.approach}"
+        if self.descent != "none":
+            out += f" descent {self.descent}"
         return out
 
     @property
@@ -185,8 +194,8 @@ def save_policy(path: str | Path, policy: Policy) -> Path:
     }
     if policy.base != "none":
         arrays["base"] = np.array(policy.base)
-    if policy.approach != "none":
-        arrays["approach"] = np.array(policy.approach)
+    if policy.descent != "none":
+        arrays["descent"] = np.array(policy.descent)
     if policy.trim_rel_pos_m != NO_TRIM:
         arrays["trim_rel_pos_m"] = np.asarray(policy.trim_rel_pos_m, dtype=np.float64)
     if policy.log_std is not None:
@@ -211,6 +220,11 @@ def load_policy(path: str | Path = SHIPPED_POLICY) -> Policy:
         raise PolicyFileError(f"{path}: not a readable policy file ({exc})") from None
     except (SyntaxError, tokenize.TokenError) as exc:  # numpy parses an array's header as a Python literal
         raise PolicyFileError(f"{path}: not a readable policy file (a broken array header: {exc})") from None
+    unknown = sorted(k for k in data if k not in KEYS and not LAYER_KEY.fullmatch(k))
+    if unknown:  # a key this companion does not know may change how the file flies: refused, not ignored
+        raise PolicyFileError(
+            f"{path}: unknown entries {', '.join(unknown)} (this companion reads {FORMAT} as of 2026-12-18)"
+        )
     try:
         fmt = str(data["format"])
         if fmt != FORMAT:
@@ -248,7 +262,7 @@ def load_policy(path: str | Path = SHIPPED_POLICY) -> Policy:
             log_std=data["log_std"].astype(np.float64) if "log_std" in data else None,
             horizontal=str(data["horizontal"]) if "horizontal" in data else "policy",
             base=str(data["base"]) if "base" in data else "none",
-            approach=str(data["approach"]) if "approach" in data else "none",
+            descent=str(data["descent"]) if "descent" in data else "none",
             trim_rel_pos_m=tuple(np.atleast_1d(data["trim_rel_pos_m"]).tolist())
             if "trim_rel_pos_m" in data
             else NO_TRIM,

@@ -11,7 +11,7 @@ from pymavlink import mavutil
 from companion.app import GUIDED, IMU_FALLBACK_AFTER_S, Companion, CompanionConfig
 from companion.estimator import GRAVITY_M_S2
 from companion.flavour import COPTER_MODES
-from companion.guidance import PidRel, PpoGuidance
+from companion.guidance import CalmDescent, PidRel, PpoGuidance
 from companion.policy import Policy
 from companion.supervisor import Limits, Phase, Verdict
 from sitl.autopilot import body_from_ned
@@ -1611,3 +1611,33 @@ def test_the_time_limit_by_phase():
     comp, out, world = down_on_the_pad()
     comp.time_out("no result")
     assert comp.outcome == "aborted" and comp.handback["mode"] == "LAND" and out.modes[-1] == COPTER_MODES["LAND"]
+
+
+@dataclass
+class LawWithDescent(PidRel):
+    """pid-rel with a descent law beside it, as a policy file's ``PpoGuidance`` has one."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.descent = CalmDescent(1)
+
+    def reset(self, index) -> None:
+        super().reset(index)
+        self.descent.reset(index)
+
+
+def test_a_hold_mid_descent_hands_the_descent_law_over_for_good():
+    """A policy file's descent law flies fast over a calm deck: after a hold on stale data
+    the landing resumes with the network, never with that fast descent."""
+    law = LawWithDescent(1)
+    comp, out = make(law)
+    world = World(comp)
+    world.start()
+    world.run(3.0)
+    assert comp.supervisor.phase == Phase.LANDING and not law.descent.handed_over[0]
+    world.ship_alive = False
+    world.run(1.0)  # past the 0.6 s beacon limit: a hold
+    assert any("Hold" in t for t in out.texts) and law.descent.handed_over[0]
+    s = comp.summary()
+    assert s["descent_law_s"] == 0.0  # it never flew here (its tracker is the policy's, not fed)
+    assert make()[0].summary()["descent_law_s"] is None  # a law without one

@@ -161,10 +161,18 @@ def test_landing_on_the_paper_ship(flight, guidance, tmp_path):
 
 
 @pytest.mark.parametrize("guidance", ["ppo", "pid-rel"])
-def test_landing_on_a_measured_record(flight, usv_record_csv, guidance):
-    f = flight(("--speedup", "10", "--ship", f"csv:{usv_record_csv}"), ("--guidance", guidance))
+def test_landing_on_a_measured_record(flight, usv_record_csv, guidance, tmp_path):
+    truth = tmp_path / "truth.csv"
+    sitl = ("--speedup", "10", "--ship", f"csv:{usv_record_csv}", "--truth-log", str(truth))
+    f = flight(sitl, ("--guidance", guidance))
     rc, s, out = f.finish()
     assert s["outcome"] in ("landed", "crashed"), (s, out)
+    if guidance == "ppo":  # the record's deck is calm: the shipped file's descent law flies the first metres
+        assert s["descent_law_s"] > 1.0, s
+        r = obs_replay.replay(tmp_path / "log", truth)  # and the replay tells its steps from the network's
+        assert r["descent_law_steps"] > 10 and max(r["replayed_command_rms"].values()) < 0.05, r
+    else:
+        assert s["descent_law_s"] is None
 
 
 def test_joining_a_running_sitl_rejects_no_beacon_fix(flight):

@@ -210,6 +210,7 @@ def test_a_policy_file_widens_to_the_timed_layout_acting_as_before(tmp_path, net
     shipped = replace(
         full,
         layout="deckhistcmd26-v1",
+        descent="none",  # the shipped file's descent law reads the crest tracker this layout lacks
         weights=(w0[:, :26], *rest),
         obs_mean=full.obs_mean[:26],
         obs_var=full.obs_var[:26],
@@ -587,3 +588,7 @@ def test_the_shipped_chain_is_the_recipe_of_the_shipped_policy():
     chain = load_chain("training/configs/shipped.chain.yaml")
     assert [p.name for p, _ in chain.stages] == ["crest.yaml", "crest_tune.yaml", "crest_contact.yaml"]
     assert chain.stages[-1][1].env.observation == load_policy(SHIPPED_POLICY).layout
+    # the export has no descent law; make train gives it the shipped file's after the chain
+    recipe = [line.strip() for line in open("Makefile") if "shipped" in line and "$(PY)" in line]
+    assert any("training.descent --policy runs/shipped/policy.npz" in line for line in recipe), recipe
+    assert load_policy(SHIPPED_POLICY).descent == "calm-fast-v1"

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.timeout(600)
 
 @pytest.fixture(scope="module")
 def untrimmed():
-    return replace(load_policy(SHIPPED_POLICY), trim_rel_pos_m=NO_TRIM, approach="none")
+    return replace(load_policy(SHIPPED_POLICY), trim_rel_pos_m=NO_TRIM, descent="none")
 
 
 def test_a_trim_is_added_to_the_relative_position_the_network_sees(untrimmed, tmp_path):

@@ -52,7 +52,7 @@ def sitl_episode(record: Path, seed: int, guidance: str, speedup: float, extra: 
 
 
 def policy_digest(guidance: str) -> str | None:
-    """The identity (``Policy.identity``: config digest and trim) of the policy file a
+    """The identity (``Policy.identity``: config digest, trim and descent law) of the policy file a
     ``ppo`` guidance flies (None for the baselines): which policy a saved agreement was
     measured on."""
     policy = guidance_policy(guidance)

@@ -26,7 +26,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from companion.guidance import PidAbs, PidRel
+from companion.guidance import PidAbs, PidRel, make_descent
 from companion.policy import load_policy
 from training.eval_cli import run as eval_run
 from training.evaluate import JUDGES
@@ -214,10 +214,12 @@ def main(argv: list[str] | None = None) -> int:
     shipped = load_policy(args.policy)
     trim = shipped.trim_rel_pos_m
     trimmed = f", horizontal trim N {trim[0]:+.4f} E {trim[1]:+.4f} m (`training/trim.py`)" if any(trim) else ""
-    if shipped.approach != "none":  # a flight law, not the network's: the report says it flew
+    law = make_descent(shipped.descent, 1)
+    if law is not None:  # a flight law, not the network's: the report says it flew
         trimmed += (
-            f", approach law `{shipped.approach}` (`companion.guidance.CalmApproach`: the descent to 4 m "
-            "over a calm deck, `training/approach.py`)"
+            f", descent law `{law.name}` (`companion.guidance.{type(law).__name__}`: a braking curve to "
+            f"{law.handover_m:g} m over a deck whose heave deviates less than {law.calm_sigma_m:g} m, "
+            "`training/descent.py`)"
         )
     lines.append(
         f"Policy: `{args.policy}`{trimmed}. {args.episodes} episodes per scenario, seed {args.seed}; every "
@@ -336,8 +338,8 @@ def main(argv: list[str] | None = None) -> int:
             "cannot keep its speed-up, every landing there ended in an abort on a falsely stale state (4 of 4, "
             "2026-12-16). On the paper's model compare the clean-link cell of `docs/reliability.md` with (a) "
             "above. The policy column says whether the file was flown with the shipped policy (its config "
-            "digest and trim, which `tools.agreement` records) or an earlier one: a real-time run of 50 landings took "
-            "1,177 s on 2026-12-17.",
+            "digest, trim and descent law, which `tools.agreement` records) or an earlier one: a real-time run "
+            "of 50 landings took 1,177 s on 2026-12-17.",
         ]
         if any("judge" not in a["eval"] for _, a in rows):
             note = "The `vsqp-eval` rows of a file without a `judge` field judge the touchdown at the step's end."

@@ -11,8 +11,9 @@ At each guidance step of ``DIR/guidance.csv``:
   the order and at the wall times they arrived, through :class:`companion.app.Companion`
   (its estimators, its clock) and building it at the step's vehicle time with the
   commands logged before it. The replay is checked by the policy's command on it, which
-  must be the one logged (``replayed_command_rms``; over the steps the network flew, not
-  those of the file's approach law, ``approach_steps``);
+  must be the one logged (``replayed_command_rms``; its down axis over the steps the
+  network flew it, not those the file's descent law flew, ``descent_law_steps``, which
+  ``guidance.csv`` marks);
 - **the env's observation of the same instant**, from the truth: the vehicle and the pad
   at that vehicle time, the pad's velocity in whole cm/s, its acceleration from the env's
   ``PadAccelFilter`` fed every 0.1 s, the heave history from the truth, the same commands;
@@ -43,7 +44,7 @@ from pymavlink import mavutil
 
 from companion.app import Companion, CompanionConfig
 from companion.estimator import PadAccelFilter
-from companion.guidance import CREST_SAMPLE_S, CalmApproach, Kinematics, PpoGuidance
+from companion.guidance import CREST_SAMPLE_S, Kinematics, PpoGuidance
 from companion.observation import (
     ACCEL_LIMIT_NED_M_S2,
     CMD_HISTORY,
@@ -122,6 +123,14 @@ def env_like_kinematics(tr: dict[str, np.ndarray], t_s: np.ndarray) -> Kinematic
     )
 
 
+def descent_law_column(trace: Path, rows: int) -> np.ndarray:
+    """``guidance.csv``'s ``descent_law`` column as booleans (all False in a log from before it)."""
+    try:
+        return read_rows(trace, ("descent_law",))["descent_law"] > 0.5
+    except LoopCheckError:
+        return np.zeros(rows, dtype=bool)
+
+
 def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict[str, Any]:
     """The comparison of the module docstring for one landing."""
     log_dir = Path(log_dir)
@@ -152,8 +161,9 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
     sent = np.zeros((len(logged), CMD_HISTORY, 3))
     for j in range(CMD_HISTORY):
         sent[j + 1 :, j] = logged[: len(logged) - j - 1]
-    rows, seen_obs, fix_age, pad_err, flew = [], [], [], [], []
-    approach = CalmApproach(1) if policy.approach != "none" else None  # its steps are not the network's
+    rows, seen_obs, fix_age, pad_err = [], [], [], []
+    # the steps whose vertical axis a descent law flew, as the companion logged them (older logs: none)
+    law_flew = descent_law_column(trace, len(logged))
     crest = lay.has("deck_crest")
     seen_deck = CrestTracker(1, CREST_SAMPLE_S, SCHEDULES[lay.crest_fit]) if crest else None  # as PpoGuidance keeps it
     i = 0
@@ -165,7 +175,6 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
         if kin is not None:
             rows.append(k)
             fitted = None if seen_deck is None else seen_deck.update(-kin.pad_pos_ned_m[:, 2])
-            flew.append(approach is not None and bool(approach.flying(kin, seen_deck)[0]))
             seen_obs.append(build_observation(lay, *kin, sent[k : k + 1], np.array([DT_S * k]), deck_crest=fitted)[0])
             fix_age.append(now - comp.ship.last.t_s)
             pad_err.append(kin.pad_vel_ned_m_s[0, 2] - np.interp(now, tr["t_s"], tr["pad_vel_d"]))
@@ -185,8 +194,13 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
     env_obs = build_observation(lay, *env_k, sent[idx], DT_S * idx.astype(float), deck_crest=env_fitted)
     obs = np.array(seen_obs, dtype=np.float32)
     cmd_seen, cmd_env = command_of(policy, obs), command_of(policy, env_obs)
-    network = ~np.array(flew) if not all(flew) else np.ones(len(flew), dtype=bool)  # the steps its network flew
     rms = lambda x: dict(zip(AXES, np.sqrt(np.mean(x**2, axis=0)).round(4).tolist(), strict=True))  # noqa: E731
+    replayed = cmd_seen - logged[idx]
+    replayed[law_flew[idx], 2] = np.nan  # the descent law's vertical commands are not the network's
+    replayed_rms = {
+        a: None if np.isnan(col).all() else round(float(np.sqrt(np.nanmean(col**2))), 4)
+        for a, col in zip(AXES, replayed.T, strict=True)
+    }
     swapped = {}
     for name, _, _ in lay.fields:
         mixed = obs.copy()
@@ -214,8 +228,8 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
         "steps": len(idx),
         "policy": policy.path,
         "accel_model": cfg.accel_model,
-        "replayed_command_rms": rms((cmd_seen - logged[idx])[network]),
-        "approach_steps": int(np.count_nonzero(flew)),
+        "replayed_command_rms": replayed_rms,  # the down axis over the steps the network flew it
+        "descent_law_steps": int(np.count_nonzero(law_flew[idx])),
         "command_rms": rms(cmd_seen - cmd_env),
         "field_rms": {
             name: round(float(np.sqrt(np.mean((obs - env_obs)[:, lay.slice(name)] ** 2))), 4)
@@ -229,9 +243,11 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
 
 def format_report(r: dict[str, Any]) -> str:
     f3 = lambda d: " ".join(f"{a} {d[a]:.3f}" for a in AXES)  # noqa: E731
+    f3n = lambda d: " ".join(f"{a} {'-' if d[a] is None else format(d[a], '.3f')}" for a in AXES)  # noqa: E731
     lines = [
         f"{r['steps']} guidance steps replayed (accel model {'on' if r['accel_model'] else 'off'})",
-        f"replayed command against the logged one, rms m/s^2: {f3(r['replayed_command_rms'])}",
+        f"replayed command against the logged one, rms m/s^2: {f3n(r['replayed_command_rms'])}"
+        + (f" (down: not the descent law's {r['descent_law_steps']} steps)" if r["descent_law_steps"] else ""),
         f"policy's command, companion's observation minus the env's, rms m/s^2: {f3(r['command_rms'])}",
         "left when the env's value of one field is swapped in (rms m/s^2), and the field's own rms difference:",
     ]

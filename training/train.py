@@ -368,10 +368,10 @@ def from_policy_file(path: Path, venv, cfg: TrainConfig, out: Path):
             f"{path}: its N and E are flown by {policy.horizontal}, untrained in the network; "
             f"the config's env.horizontal is policy"
         )
-    if policy.approach != "none":
+    if policy.descent != "none":
         print(
-            f"{path}: its approach law {policy.approach} is flown, not trained: the export has none "
-            "(python -m training.approach sets it)"
+            f"{path}: its descent law {policy.descent} is flown, not trained: the export has none "
+            "(python -m training.descent sets it)"
         )
     vec = _new_normalisation(venv, cfg.ppo)
     if not vec.norm_obs or (policy.obs_clip, policy.obs_eps) != (float(vec.clip_obs), float(vec.epsilon)):
