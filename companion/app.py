@@ -179,6 +179,7 @@ class Companion:
     def __init__(self, cfg: CompanionConfig, law: GuidanceLaw, out: Outbox, log=None, trace=None):
         self.cfg = cfg
         self.law = law
+        self.descent_law = getattr(law, "descent", None)  # a policy file's descent law (CalmDescent), if any
         self.out = out
         self.log = log or (lambda text: None)
         self._hold_said: tuple[str, float] | None = None  # the cause of the hold last told, and when
@@ -742,9 +743,8 @@ class Companion:
         if check.verdict == Verdict.HOLD:
             self._say_hold(check.reason, now)
             self._send_velocity(self.hold_velocity(k), now)
-            descent = getattr(self.law, "descent", None)  # a policy file's descent law: its fast
-            if phase == Phase.LANDING and descent is not None:  # descent does not resume after a hold
-                descent.hand_over(slice(None))
+            if phase == Phase.LANDING and self.descent_law is not None:  # its fast descent does not
+                self.descent_law.hand_over(slice(None))  # resume after a hold
             return
         self._hold_said = None
         assert k is not None
@@ -761,8 +761,7 @@ class Companion:
             if not np.all(np.isfinite(accel)):
                 self._abort(now, "non-finite action")
                 return
-            descent = getattr(self.law, "descent", None)
-            flew = descent is not None and bool(descent.flew[0])
+            flew = self.descent_law is not None and bool(self.descent_law.flew[0])
             self.trace(guidance_row(now, seen, accel, flew))  # stamped before it leaves
             self._send(accel, now)
             self.trajectory.append(
@@ -1308,7 +1307,7 @@ class Companion:
         out["lead_s"] = self.lead_s()
         out["accel_model"] = self.cfg.accel_model  # the acceleration carried by the inner-loop model
         # the landing's seconds flown by the policy file's descent law (None: the law flown has none)
-        descent = getattr(self.law, "descent", None)
-        out["descent_law_s"] = None if descent is None else float(descent.flown_steps[0]) / self.cfg.rate_hz
+        law = self.descent_law
+        out["descent_law_s"] = None if law is None else float(law.flown_steps[0]) / self.cfg.rate_hz
         out["messages"] = dict(self.counts, rejected_vehicle=self.vehicle.rejected, rejected_ship=self.ship.rejected)
         return out

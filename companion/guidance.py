@@ -294,7 +294,7 @@ class CalmDescent:
 
     @property
     def flew(self) -> np.ndarray:
-        """Which vehicles this law flew at the last step (:meth:`flying`)."""
+        """Which vehicles this law flew at the last step (:meth:`command`)."""
         return self._flew.copy()
 
     def reset(self, index: np.ndarray | slice) -> None:
@@ -307,26 +307,28 @@ class CalmDescent:
         self._handed_over[index] = True
         self._flew[index] = False
 
-    def flying(self, k: Kinematics, tracker: CrestTracker) -> np.ndarray:
+    def _fly(self, height_m: np.ndarray, tracker: CrestTracker) -> np.ndarray:
         """Which vehicles this law flies this step, the deck seen on ``tracker`` (fed this
         step's pad): a calm deck, the vehicle above the handover height, never handed over
-        before. Called once a step (it hands over for good)."""
-        height = k.pad_pos_ned_m[:, D] - k.vehicle_pos_ned_m[:, D]
+        before. Once a step (it hands over for good)."""
+        if self._handed_over.all():  # the rest of the descent is the network's: no deck to judge
+            self._flew[:] = False
+            return self._flew.copy()
         seen = tracker.count >= self.min_samples
         calm = tracker.spread() < self.calm_sigma_m  # NaN (a garbage pad position): not calm
-        self._handed_over |= (height <= self.handover_m) | (seen & ~calm)
+        self._handed_over |= (height_m <= self.handover_m) | (seen & ~calm)
         self._flew = seen & ~self._handed_over
         self._flown += self._flew
         return self._flew.copy()
 
     def command(self, k: Kinematics, accel: np.ndarray, tracker: CrestTracker) -> np.ndarray:
         """``accel`` (the network's command) with the vertical axis flown by this law where
-        it flies (:meth:`flying`). A non-finite network command stays non-finite, for the
-        companion to refuse."""
-        flies = self.flying(k, tracker)
+        it flies this step (:attr:`flew`). A non-finite network command stays non-finite,
+        for the companion to refuse."""
+        height = k.pad_pos_ned_m[:, D] - k.vehicle_pos_ned_m[:, D]
+        flies = self._fly(height, tracker)
         if not flies.any():
             return accel
-        height = k.pad_pos_ned_m[:, D] - k.vehicle_pos_ned_m[:, D]
         rel_down = k.vehicle_vel_ned_m_s[:, D] - k.pad_vel_ned_m_s[:, D]
         rate = np.sqrt(self.handover_m_s**2 + 2.0 * self.brake_m_s2 * np.maximum(height - self.handover_m, 0.0))
         braking = rate < self.max_rate_m_s  # on the curve, whose rate falls at brake * rel_down / rate

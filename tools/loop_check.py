@@ -47,8 +47,9 @@ class LoopCheckError(ValueError):
     """A log that cannot be compared (missing, empty, or without the columns needed)."""
 
 
-def read_rows(path: Path, need: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """The ``need`` columns of a CSV with a header, as floats (the other columns are not read)."""
+def read_rows(path: Path, need: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+    """The ``need`` columns of a CSV with a header, as floats, and those of ``optional`` it
+    has (a log from before them lacks them); the other columns are not read."""
     try:
         with open(path, newline="") as f:
             rows = list(csv.DictReader(f))
@@ -60,7 +61,7 @@ def read_rows(path: Path, need: tuple[str, ...]) -> dict[str, np.ndarray]:
     if missing:
         raise LoopCheckError(f"{path}: no column {', '.join(missing)}")
     try:
-        return {c: np.array([float(r[c]) for r in rows]) for c in need}
+        return {c: np.array([float(r[c]) for r in rows]) for c in (*need, *(c for c in optional if c in rows[0]))}
     except (ValueError, TypeError) as exc:  # a blank or short row: one error, not columns of unequal length
         raise LoopCheckError(f"{path}: {exc}") from None
 

@@ -123,14 +123,6 @@ def env_like_kinematics(tr: dict[str, np.ndarray], t_s: np.ndarray) -> Kinematic
     )
 
 
-def descent_law_column(trace: Path, rows: int) -> np.ndarray:
-    """``guidance.csv``'s ``descent_law`` column as booleans (all False in a log from before it)."""
-    try:
-        return read_rows(trace, ("descent_law",))["descent_law"] > 0.5
-    except LoopCheckError:
-        return np.zeros(rows, dtype=bool)
-
-
 def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict[str, Any]:
     """The comparison of the module docstring for one landing."""
     log_dir = Path(log_dir)
@@ -150,7 +142,7 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
     trace = log_dir / "guidance.csv"
     if not trace.exists() and (log_dir.parent / "guidance.csv").exists():
         trace = log_dir.parent / "guidance.csv"  # a fault-matrix landing kept: --trace beside --log
-    g = read_rows(trace, ("wall_s", "t_s", *(f"cmd_{a}" for a in AXES)))
+    g = read_rows(trace, ("wall_s", "t_s", *(f"cmd_{a}" for a in AXES)), optional=("descent_law",))
     cfg = CompanionConfig(guidance="ppo", accel_model=bool(summary.get("accel_model")))
     comp = Companion(cfg, PpoGuidance(policy), _Silent())
     msgs = received_messages(log_dir / "flight.tlog", (cfg.vehicle_sysid, cfg.ship_sysid))
@@ -163,7 +155,7 @@ def replay(log_dir: Path, truth_csv: Path, policy: Policy | None = None) -> dict
         sent[j + 1 :, j] = logged[: len(logged) - j - 1]
     rows, seen_obs, fix_age, pad_err = [], [], [], []
     # the steps whose vertical axis a descent law flew, as the companion logged them (older logs: none)
-    law_flew = descent_law_column(trace, len(logged))
+    law_flew = g["descent_law"] > 0.5 if "descent_law" in g else np.zeros(len(logged), dtype=bool)
     crest = lay.has("deck_crest")
     seen_deck = CrestTracker(1, CREST_SAMPLE_S, SCHEDULES[lay.crest_fit]) if crest else None  # as PpoGuidance keeps it
     i = 0
