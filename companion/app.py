@@ -37,7 +37,7 @@ from companion.estimator import (
     VehicleEstimator,
 )
 from companion.flavour import ARDUPILOT, COPTER_MODES, COPTER_TYPES, Flavour, flavour_of
-from companion.guidance import GuidanceLaw, HoverHold, Kinematics
+from companion.guidance import GuidanceLaw, HoverHold, Kinematics, dock_of
 from companion.observation import ACCEL_LIMIT_NED_M_S2
 from companion.supervisor import Limits, Phase, Supervisor, Verdict
 from vsqp_common.trace import STATE_FIELDS
@@ -107,6 +107,12 @@ class CompanionConfig:
     downlink-only delay it helped, on the fault matrix's symmetric 50 ms cell it did not
     (docs/reliability.md, "The 50 ms cell taken apart")."""
     max_lead_s: float = 0.4
+    dock_max_round_trip_s: float = 0.05
+    """A policy file's deck dock (``wave-dock-v1``, ``companion.docking``) flies only over
+    a loop this fast (TIMESYNC round trip; unknown counts as slow): it plans through the
+    inner loop's lag, not the link's. Over a slower one its vehicle is the network's for
+    good. Offline, 50 ms each way cost the dock 5 points more than the network
+    (docs/training_log.md); lost commands and gusts cost it less."""
     accel_model: bool = False
     """Carry the vehicle's measured acceleration from its IMU sample's instant to the
     guidance step's with the inner-loop model driven by the targets sent
@@ -125,6 +131,8 @@ class CompanionConfig:
             raise ValueError(f"latency_lead must be a fraction of the round trip in [0, 1], got {self.latency_lead}")
         if not 0.0 <= self.max_lead_s <= 1.0:
             raise ValueError(f"max_lead_s must be in [0, 1] s, got {self.max_lead_s}")
+        if not 0.0 <= self.dock_max_round_trip_s <= 1.0:
+            raise ValueError(f"dock_max_round_trip_s must be in [0, 1] s, got {self.dock_max_round_trip_s}")
 
 
 @dataclass
@@ -180,6 +188,7 @@ class Companion:
         self.cfg = cfg
         self.law = law
         self.descent_law = getattr(law, "descent", None)  # a policy file's descent law (CalmDescent), if any
+        self.dock = dock_of(self.descent_law)  # its deck dock (WaveDock), if any
         self.out = out
         self.log = log or (lambda text: None)
         self._hold_said: tuple[str, float] | None = None  # the cause of the hold last told, and when
@@ -757,6 +766,7 @@ class Companion:
                 self._touchdown(now)
                 return
             seen = self.predicted(k, now)
+            self._gate_dock(now)
             accel = self.law.accel(seen, 1.0 / self.cfg.rate_hz)[0]
             if not np.all(np.isfinite(accel)):
                 self._abort(now, "non-finite action")
@@ -803,6 +813,18 @@ class Companion:
         return np.clip(pad.vel_ned_m_s[:2], -self.HOLD_MAX_SPEED_M_S, self.HOLD_MAX_SPEED_M_S)
 
     TIMESYNC_PERIOD_S = 1.0  # wall seconds between TIMESYNC requests
+
+    def _gate_dock(self, now: float) -> None:
+        """Hand the deck dock's vehicle to the network for good over a slow loop
+        (``dock_max_round_trip_s``; no TIMESYNC echo yet counts as slow)."""
+        if self.dock is None or self.dock.handed_over[0]:
+            return
+        rtt = self.round_trip.estimate_s()
+        if rtt is None or rtt > self.cfg.dock_max_round_trip_s:
+            self.dock.hand_over(slice(None))
+            shown = "unknown" if rtt is None else f"{1000 * rtt:.0f} ms"
+            limit = f"{1000 * self.cfg.dock_max_round_trip_s:.0f} ms"
+            self.log(f"deck dock off: the loop's round trip is {shown} (at most {limit})")
 
     def predicted(self, k: Kinematics, now: float) -> Kinematics:
         """The state ``lead_s`` ahead (``latency_lead``), extrapolated as between messages."""
@@ -1309,5 +1331,6 @@ class Companion:
         # the landing's seconds flown by the policy file's descent law (None: the law flown has none)
         law = self.descent_law
         out["descent_law_s"] = None if law is None else float(law.flown_steps[0]) / self.cfg.rate_hz
+        out["dock_s"] = None if self.dock is None else float(self.dock.flown_steps[0]) / self.cfg.rate_hz  # of those
         out["messages"] = dict(self.counts, rejected_vehicle=self.vehicle.rejected, rejected_ship=self.ship.rejected)
         return out

@@ -53,9 +53,12 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from companion.docking import WaveDock
+from companion.flight_law import HandoverBook
 from companion.observation import (
     ACCEL_LIMIT_NED_M_S2,
     CMD_HISTORY,
+    DESCENT_LAWS,
     action_to_accel,
     build_observation,
     fly_horizontal,
@@ -244,7 +247,7 @@ class PpoGuidance:
 
 
 @dataclass
-class CalmDescent:
+class CalmDescent(HandoverBook):
     """A policy file's descent law ``calm-fast-v1`` (``companion.observation.DESCENT_LAWS``):
     over a calm deck, the descent's vertical axis down to ``handover_m`` over the pad.
 
@@ -278,34 +281,10 @@ class CalmDescent:
     name: str = "calm-fast-v1"
 
     def __post_init__(self) -> None:
-        self._handed_over = np.zeros(self.n, dtype=bool)
-        self._flown = np.zeros(self.n, dtype=int)
-        self._flew = np.zeros(self.n, dtype=bool)
-
-    @property
-    def handed_over(self) -> np.ndarray:
-        """Which vehicles the network flies for the rest of the descent."""
-        return self._handed_over.copy()
-
-    @property
-    def flown_steps(self) -> np.ndarray:
-        """How many steps this law flew each vehicle since its reset."""
-        return self._flown.copy()
-
-    @property
-    def flew(self) -> np.ndarray:
-        """Which vehicles this law flew at the last step (:meth:`command`)."""
-        return self._flew.copy()
+        self._open_book(self.n)
 
     def reset(self, index: np.ndarray | slice) -> None:
-        self._handed_over[index] = False
-        self._flown[index] = 0
-        self._flew[index] = False
-
-    def hand_over(self, index: np.ndarray | slice) -> None:
-        """Give the vehicles ``index`` to the network for the rest of the descent."""
-        self._handed_over[index] = True
-        self._flew[index] = False
+        self._reset_book(index)
 
     def _fly(self, height_m: np.ndarray, tracker: CrestTracker) -> np.ndarray:
         """Which vehicles this law flies this step, the deck seen on ``tracker`` (fed this
@@ -340,14 +319,61 @@ class CalmDescent:
         return out
 
 
-def make_descent(name: str, n: int) -> CalmDescent | None:
+class DescentChain:
+    """Descent laws flown one after the other on each step's command (``a+b`` in
+    ``DESCENT_LAWS``): each gets the command the one before it returned. One law to the
+    companion: a hold hands every vehicle over in each, and it flew a vehicle where any did."""
+
+    def __init__(self, laws: list) -> None:
+        self.laws = laws
+        self.name = "+".join(law.name for law in laws)
+
+    @property
+    def handed_over(self) -> np.ndarray:
+        return np.logical_and.reduce([law.handed_over for law in self.laws])
+
+    @property
+    def flown_steps(self) -> np.ndarray:
+        return np.sum([law.flown_steps for law in self.laws], axis=0)
+
+    @property
+    def flew(self) -> np.ndarray:
+        return np.logical_or.reduce([law.flew for law in self.laws])
+
+    def reset(self, index: np.ndarray | slice) -> None:
+        for law in self.laws:
+            law.reset(index)
+
+    def hand_over(self, index: np.ndarray | slice) -> None:
+        for law in self.laws:
+            law.hand_over(index)
+
+    def command(self, k: Kinematics, accel: np.ndarray, tracker: CrestTracker) -> np.ndarray:
+        for law in self.laws:
+            accel = law.command(k, accel, tracker)
+        return accel
+
+
+def dock_of(law) -> WaveDock | None:
+    """The deck dock of a descent law (itself, or one of a chain's), if it has one."""
+    laws = law.laws if isinstance(law, DescentChain) else [law]
+    return next((x for x in laws if isinstance(x, WaveDock)), None)
+
+
+DESCENT_FACTORIES = {"calm-fast-v1": CalmDescent, "wave-dock-v1": WaveDock}
+
+
+def make_descent(name: str, n: int) -> CalmDescent | WaveDock | DescentChain | None:
     """A policy's descent law (``companion.observation.DESCENT_LAWS``) for ``n`` vehicles;
-    None for ``none``."""
+    None for ``none``; a chain for names joined by ``+``."""
     if name == "none":
         return None
-    if name != "calm-fast-v1":
+    parts = name.split("+")
+    unknown = [p for p in parts if p not in DESCENT_FACTORIES]
+    if unknown or name not in DESCENT_LAWS:
         raise ValueError(f"unknown descent law {name!r}")
-    return CalmDescent(n)
+    laws = [DESCENT_FACTORIES[p](n) for p in parts]
+    return laws[0] if len(laws) == 1 else DescentChain(laws)
 
 
 @dataclass

@@ -138,10 +138,11 @@ lands, and its exploration noise is corrected by the law's own loops.
 
 Descent law (``DESCENT_LAWS``)
 ------------------------------
-A policy file may name a law that flies the vertical axis of the landing's first metres,
-and only over a calm deck (``descent``). It is a flight law, not trained: the network
-flies all the other steps and axes, and is shown the commands the law sent as its own
-last ones (they are the ones in flight).
+A policy file may name laws that fly the vertical axis over part of the landing
+(``descent``): the first metres over a calm deck, the touchdown on a deck the wave fit
+predicts. They are flight laws, not trained: the network flies all the other steps and
+axes, and is shown the commands the laws sent as its own last ones (they are the ones in
+flight). Names joined by ``+`` fly one after the other on each step's command.
 
 ==================  ===========================================================================
 ``none``            the network throughout (every file before 2026-12-18)
@@ -150,6 +151,12 @@ last ones (they are the ones in flight).
                     braking-curve descent to 4 m over the pad, reached at about 1.4 m/s; the
                     network from there, or at once when the deck is not calm. A ``deck_crest``
                     layout only. The measured records land 0.5-0.6 s sooner (docs/training_log.md)
+``wave-dock-v1``    ``companion.docking.WaveDock``: where the two-harmonic wave fitted to the
+                    tracker's positions has forecast the last 2 s within 0.04 m rms for 1 s
+                    running (after 10 s of deck), a model-predictive touchdown in the deck's
+                    next trough; the network elsewhere. A ``deck_crest`` layout only
+``calm-fast-v1+``   both: the calm descent, then the dock (the shipped file since 2026-12-18,
+``wave-dock-v1``    tenth session)
 ==================  ===========================================================================
 
 Why ``pd-v1``: the policies trained on all three axes hold the vehicle 0.13-0.18 m off
@@ -341,7 +348,7 @@ def check_base(base: str, layout: str, horizontal: str) -> str:
     return base
 
 
-DESCENT_LAWS = ("none", "calm-fast-v1")
+DESCENT_LAWS = ("none", "calm-fast-v1", "wave-dock-v1", "calm-fast-v1+wave-dock-v1")
 
 
 def check_descent(descent: str, layout: str) -> str:

@@ -11,7 +11,7 @@ from pymavlink import mavutil
 from companion.app import GUIDED, IMU_FALLBACK_AFTER_S, Companion, CompanionConfig
 from companion.estimator import GRAVITY_M_S2
 from companion.flavour import COPTER_MODES
-from companion.guidance import CalmDescent, PidRel, PpoGuidance
+from companion.guidance import CalmDescent, PidRel, PpoGuidance, make_descent
 from companion.policy import Policy
 from companion.supervisor import Limits, Phase, Verdict
 from sitl.autopilot import body_from_ned
@@ -1641,3 +1641,40 @@ def test_a_hold_mid_descent_hands_the_descent_law_over_for_good():
     s = comp.summary()
     assert s["descent_law_s"] == 0.0  # it never flew here (its tracker is the policy's, not fed)
     assert make()[0].summary()["descent_law_s"] is None  # a law without one
+    assert s["dock_s"] is None and make()[0].summary()["dock_s"] is None  # no dock in either
+
+
+@dataclass
+class LawWithDock(PidRel):
+    """pid-rel with the shipped chain of descent laws beside it (a calm descent, a dock)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.descent = make_descent("calm-fast-v1+wave-dock-v1", 1)
+
+    def reset(self, index) -> None:
+        super().reset(index)
+        self.descent.reset(index)
+
+
+def test_the_deck_dock_flies_only_over_a_fast_loop():
+    """The dock plans through the inner loop's lag, not the link's: over a loop whose
+    TIMESYNC round trip is unknown or over ``dock_max_round_trip_s`` the companion hands
+    it over for good; over a fast one it is left to judge the deck. The calm descent is
+    not touched."""
+    for echo_s, docks in ((None, False), (0.2, False), (0.01, True)):
+        law, logs, out = LawWithDock(1), [], Outbox()
+        comp = Companion(CompanionConfig(guidance="pid-rel", approach_settle_s=0.5), law, out, log=logs.append)
+        world = World(comp)
+        world.start()
+        if echo_s is not None:
+            world.run(1.0)
+            sent = out.timesyncs[-1]
+            comp.on_message(Msg("TIMESYNC", tc1=123, ts1=sent), sent / 1e9 + echo_s)
+        world.run(3.0)
+        assert comp.supervisor.phase == Phase.LANDING
+        dock, calm = law.descent.laws[1], law.descent.laws[0]
+        assert dock.handed_over[0] == (not docks)
+        assert not calm.handed_over[0] or calm.flown_steps[0] > 0  # its own handovers only
+        assert comp.dock is dock and any("deck dock off" in t for t in logs) == (not docks)
+        assert comp.summary()["dock_s"] == 0.0  # it never flew: pid-rel's deck is not fed to its tracker

@@ -12,7 +12,9 @@ since 2026-12-16, the policy shipped before lands 82 % of these 50 (0.25 m/s), t
 shipped from then to 2026-12-17 (``training/configs/contact_tune.yaml``) 94 % (0.28 m/s),
 84.0 % of the 200 of ``docs/results.md``. The one shipped now, with the fitted crest in its
 observation (``training/configs/crest_contact.yaml``), lands 88.6 % of the 500 paper
-validation episodes (docs/training_log.md).
+validation episodes (docs/training_log.md). With its deck dock (``descent:
+calm-fast-v1+wave-dock-v1``, 2026-12-18) it lands 92 % of these 50 (mean v_dz 0.32 m/s),
+so the success guard is raised to 85 %.
 """
 
 import pytest
@@ -20,7 +22,7 @@ import pytest
 from companion.policy import SHIPPED_POLICY, load_policy
 from training.evaluate import run_episodes, scenario_config, summarise
 
-MIN_SUCCESS = 0.75
+MIN_SUCCESS = 0.85
 MAX_MEAN_V_DZ_M_S = 0.40
 
 

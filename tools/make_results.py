@@ -26,6 +26,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from companion.docking import WaveDock
 from companion.guidance import PidAbs, PidRel, make_descent
 from companion.policy import load_policy
 from training.eval_cli import run as eval_run
@@ -178,6 +179,19 @@ def _command(run: Path) -> str:
     return f"`{command}`"
 
 
+def describe_law(law) -> str:
+    """One descent law of a policy file, in a phrase for the report's Policy line."""
+    if isinstance(law, WaveDock):
+        return (
+            f"`companion.docking.WaveDock`: a model-predictive touchdown in the next trough of a deck whose "
+            f"two-harmonic fit forecasts {law.test_s:g} s within {law.predictable_m:g} m rms"
+        )
+    return (
+        f"`companion.guidance.{type(law).__name__}`: a braking curve to {law.handover_m:g} m over a deck "
+        f"whose heave deviates less than {law.calm_sigma_m:g} m"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--policy", type=Path, default=Path("companion/policies/default.npz"))
@@ -215,12 +229,9 @@ def main(argv: list[str] | None = None) -> int:
     trim = shipped.trim_rel_pos_m
     trimmed = f", horizontal trim N {trim[0]:+.4f} E {trim[1]:+.4f} m (`training/trim.py`)" if any(trim) else ""
     law = make_descent(shipped.descent, 1)
-    if law is not None:  # a flight law, not the network's: the report says it flew
-        trimmed += (
-            f", descent law `{law.name}` (`companion.guidance.{type(law).__name__}`: a braking curve to "
-            f"{law.handover_m:g} m over a deck whose heave deviates less than {law.calm_sigma_m:g} m, "
-            "`training/descent.py`)"
-        )
+    if law is not None:  # flight laws, not the network's: the report says they flew
+        parts = "; ".join(describe_law(x) for x in getattr(law, "laws", [law]))
+        trimmed += f", descent law `{law.name}` ({parts}; `training/descent.py`)"
     lines.append(
         f"Policy: `{args.policy}`{trimmed}. {args.episodes} episodes per scenario, seed {args.seed}; every "
         "guidance law meets the same episodes. Metrics as DESIGN.md (touchdown at <= 0.1 m above "

@@ -75,8 +75,11 @@ def _steps(t: np.ndarray, omega: np.ndarray) -> np.ndarray:
     return basis[:, :-1] - basis[:, 1:]
 
 
-def fit_crest(samples_up_m: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(rise_m, rms_m)`` per column of ``samples_up_m`` ``(L, n)`` (newest first).
+def fit_wave(samples_up_m: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The two-harmonic wave fitted to each column of ``samples_up_m`` ``(L, n)`` (newest
+    first): its frequency ``omega`` ``(n,)`` (rad/s), its coefficients ``(5, n)`` on
+    [t, cos wt, sin wt, cos 2wt, sin 2wt] with t the time since the newest sample, and the
+    fit's rms residual per step ``(n,)``.
 
     The frequency: the grid's best, refined by a parabola through its residual and its
     neighbours' (the grid's 0.04 rad/s step alone left a crest 0.15 m off between points)."""
@@ -99,7 +102,27 @@ def fit_crest(samples_up_m: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.nda
     gn = st @ dy.T[:, :, None]  # (n, 5, 1)
     cb = np.linalg.solve(gram, gn)  # (n, 5, 1)
     rms = np.sqrt(np.mean((dy.T - (s @ cb)[:, :, 0]) ** 2, axis=1))
-    cb = cb[:, :, 0].T  # (5, n)
+    return omega, cb[:, :, 0].T, rms
+
+
+def wave_ahead(omega: np.ndarray, coef: np.ndarray, ahead_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A :func:`fit_wave` wave ``ahead_s`` ``(G,)`` seconds after its newest sample, each
+    ``(G, n)``: its rise over that sample (m, up), its velocity and its acceleration. The
+    trend term (the walk's mean step over the window) is left out: a random walk has none."""
+    wt = omega[None, :] * np.asarray(ahead_s, dtype=float)[:, None]
+    c1, s1, c2, s2 = np.cos(wt), np.sin(wt), np.cos(2 * wt), np.sin(2 * wt)
+    a1, b1, a2, b2 = coef[1:5]
+    w = omega[None, :]
+    rise = a1 * (c1 - 1) + b1 * s1 + a2 * (c2 - 1) + b2 * s2
+    vel = w * (b1 * c1 - a1 * s1) + 2 * w * (b2 * c2 - a2 * s2)
+    acc = -(w**2) * (a1 * c1 + b1 * s1) - 4 * w**2 * (a2 * c2 + b2 * s2)
+    return rise, vel, acc
+
+
+def fit_crest(samples_up_m: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(rise_m, rms_m)`` per column of ``samples_up_m`` ``(L, n)`` (newest first): how far
+    above the newest sample the :func:`fit_wave` wave's crest is, and the fit's rms."""
+    _, cb, rms = fit_wave(samples_up_m, dt_s)
     wave = cb[1] * np.cos(_THETA) + cb[2] * np.sin(_THETA) + cb[3] * np.cos(2 * _THETA) + cb[4] * np.sin(2 * _THETA)
     return wave.max(axis=0) - wave[0], rms
 

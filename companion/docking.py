@@ -1,0 +1,287 @@
+"""The deck dock: a model-predictive touchdown in a trough of a deck the wave fit predicts.
+
+Pure numpy, batched over N vehicles, no clock and no I/O: the policy file's descent law
+``calm-fast-v1+wave-dock-v1`` (:mod:`companion.guidance`) runs it after the network's
+command each guidance step.
+
+Why. The shipped network rides the deck down, and on the paper's fast decks (0.15-0.23 Hz,
+up to 3 m/s^2 at a crest) it lands about nine in ten: the inner loop answers a command in
+about 0.4 s (half its step response; ``vsqp_common.inner_loop``), and a deck that turns
+in that time rises into the vehicle a little past the damage limit. A law that knows the
+deck's next seconds and the inner loop's response can plan through the lag instead.
+
+What it does, per vehicle:
+
+1. **Judge the deck.** Every step, the two-harmonic wave of :mod:`vsqp_common.crest_fit`
+   is fitted to the pad's positions up to ``test_s`` ago and its forecast compared with
+   the ``test_s`` of positions since. A deck whose forecast error (rms) stays under
+   ``predictable_m`` for ``sustain`` steps in a row, with ``min_data_s`` of positions
+   seen, is predictable: the paper's model is; spectral seas almost never are (their
+   error is 0.1-0.6 m where the paper's is 0.02-0.05).
+2. **Dock.** Once the deck is predictable, has just passed a crest (it falls, and the
+   forecast puts its next trough 0.8-3 s ahead) and the vehicle is over the touchdown
+   height, the law takes the vertical axis for good. It plans the gap over the deck (over
+   the touchdown height) to close from ``g0`` to zero at the trough, as
+   ``s tau + (g0 - s T) (tau / T)^2`` with ``tau`` the time left, ``T`` the time from the
+   start and ``s`` = ``settle_m_s`` (0.05 m/s) the closing rate at the trough, and on at
+   ``s`` after it: through the gym's touchdown height and on to the deck itself. (Held at
+   zero instead, the gym counts a hover 0.1 m over the deck as a landing: 95 % of the
+   paper's validation episodes, while 3 of 20 SITL landings, whose contact is physical,
+   hovered to the 60 s limit; docs/training_log.md.) It tracks the forecast deck plus
+   that gap with a model-predictive controller: ``HORIZON`` steps of the inner loop's
+   discrete model (``vsqp_common.inner_loop``, 4th order) from the vehicle's state, with
+   the deck's forecast acceleration as the nominal command, least squares on position and
+   velocity, the command bounded by the acceleration limit (:func:`box_qp`).
+3. **Hand over.** A :meth:`WaveDock.hand_over` (the companion's hold on stale data, or
+   its loop too slow) gives the vehicle back to the network for good. A vehicle found
+   ``LOST_M`` over its plan after the trough, or not down ``OVERDUE_S`` after it, goes
+   back to the network until the next crest starts a new plan. The network always flies
+   the horizontal.
+
+The vehicle's inner-loop states beyond its measured position, velocity and acceleration
+come from the model run on the commands this law returned (:attr:`WaveDock.model_state`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from companion.flight_law import HandoverBook
+from vsqp_common.crest_fit import CrestTracker, fit_wave, wave_ahead
+from vsqp_common.inner_loop import ACC, POS, VEL, discretise
+
+D = 2
+HORIZON = 30  # planning steps of STEP_S
+STEP_S = 0.1  # the guidance step the plan is made in (the policy's)
+MODEL_ORDER = 4  # the inner-loop model the plan predicts with (the env's)
+MIN_FIT = 60  # positions a fit needs (6 s at 0.1 s)
+
+
+@dataclass(frozen=True)
+class DockPlanner:
+    """The model-predictive controller's matrices, for the inner-loop model at ``STEP_S``.
+
+    A plan of ``HORIZON`` commands ``u = a_nom + delta`` minimises
+    ``|Fp x0 + Gp u - p_ref|^2 + w_v |Fv x0 + Gv u - v_ref|^2 + lam |delta|^2``:
+    ``gain`` is its unconstrained solution for ``delta`` on the residuals, ``hessian`` and
+    ``stack`` the problem :func:`box_qp` solves with the bounds."""
+
+    free_p: np.ndarray  # (H, ns): position after j steps from the state
+    free_v: np.ndarray
+    forced_p: np.ndarray  # (H, H): position after j steps from command i
+    forced_v: np.ndarray
+    stack: np.ndarray  # (2H, H): [Gp; sqrt(w_v) Gv]
+    hessian: np.ndarray  # (H, H)
+    gain: np.ndarray  # (H, 2H)
+    w_v: float
+
+
+@lru_cache(maxsize=4)
+def dock_planner(w_v: float = 0.3, lam: float = 0.02) -> DockPlanner:
+    """The planner of the inner-loop model (cached: it is the same for every vehicle)."""
+    m = discretise(MODEL_ORDER, STEP_S)
+    powers = [np.linalg.matrix_power(m.ad, j) for j in range(HORIZON + 1)]
+    free_p = np.array([powers[j][POS] for j in range(1, HORIZON + 1)])
+    free_v = np.array([powers[j][VEL] for j in range(1, HORIZON + 1)])
+    forced_p, forced_v = np.zeros((HORIZON, HORIZON)), np.zeros((HORIZON, HORIZON))
+    for j in range(1, HORIZON + 1):
+        for i in range(j):
+            x = powers[j - 1 - i] @ m.bd
+            forced_p[j - 1, i], forced_v[j - 1, i] = x[POS], x[VEL]
+    stack = np.vstack([forced_p, np.sqrt(w_v) * forced_v])
+    hessian = stack.T @ stack + lam * np.eye(HORIZON)
+    return DockPlanner(free_p, free_v, forced_p, forced_v, stack, hessian, np.linalg.solve(hessian, stack.T), w_v)
+
+
+def box_qp(
+    hessian: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, x0: np.ndarray, iters: int = 60
+) -> np.ndarray:
+    """``argmin 0.5 x' H x - q' x`` subject to ``lo <= x <= hi``, each column of ``q``
+    ``(H, n)`` a problem, by accelerated projected gradient (FISTA) from ``x0``."""
+    step = 1.0 / np.linalg.eigvalsh(hessian).max()
+    x = np.clip(x0, lo, hi)
+    y, t = x.copy(), 1.0
+    for _ in range(iters):
+        nxt = np.clip(y - step * (hessian @ y - q), lo, hi)
+        t_next = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * t * t))
+        y = nxt + ((t - 1.0) / t_next) * (nxt - x)
+        x, t = nxt, t_next
+    return x
+
+
+def _by_length(count: np.ndarray, least: int):
+    """``(length, columns)`` for each distinct sample count of at least ``least``: a fit
+    uses each deck's own positions only (a tracker fills a reset deck's memory with its
+    first position)."""
+    for length in np.unique(count[count >= least]):
+        yield int(length), np.flatnonzero(count == length)
+
+
+@dataclass
+class WaveDock(HandoverBook):
+    """The dock for ``n`` vehicles (module docstring). Its deck is the owner's crest
+    tracker (``CrestTracker``, fed the pad each step, 0.1 s apart)."""
+
+    n: int
+    predictable_m: float = 0.04
+    test_s: float = 2.0
+    sustain: int = 10
+    min_data_s: float = 10.0
+    trough_s: tuple[float, float] = (0.8, 3.0)
+    touchdown_m: float = 0.1  # the gym's touchdown height: the gap is measured over it
+    min_gap_m: float = 0.15
+    lead_s: float = 0.0  # the loop's dead time the plan looks past (state age plus command latency)
+    settle_m_s: float = 0.05  # the gap's closing rate at the trough and after it, to the deck itself
+    accel_limit_m_s2: float = 2.5
+    name: str = "wave-dock-v1"
+
+    def __post_init__(self) -> None:
+        self.planner = dock_planner()
+        self._model = discretise(MODEL_ORDER, STEP_S)
+        self.model_state = np.zeros((self._model.n_states, self.n))  # up-positive
+        self._last_up = np.zeros(self.n)
+        self._lead = discretise(MODEL_ORDER, self.lead_s) if self.lead_s > 0 else None
+        self._open_book(self.n)
+        self._docking = np.zeros(self.n, dtype=bool)
+        self._good = np.zeros(self.n, dtype=int)
+        self._tau = np.zeros(self.n)  # s to the planned trough
+        self._span = np.ones(self.n)  # s from the dock's start to the trough
+        self._gap0 = np.zeros(self.n)
+
+    def reset(self, index: np.ndarray | slice) -> None:
+        self._reset_book(index)
+        self._docking[index] = False
+        self._good[index] = 0
+        self.model_state[:, index] = 0.0
+
+    def hand_over(self, index: np.ndarray | slice) -> None:
+        super().hand_over(index)
+        self._docking[index] = False
+
+    def predictable(self, buf: np.ndarray, count: np.ndarray) -> np.ndarray:
+        """Update and return which decks are predictable, from the tracker's positions
+        ``buf`` ``(L, n)`` (newest first) and counts ``count`` ``(n,)``."""
+        lag = int(round(self.test_s / STEP_S))
+        err = np.full(self.n, np.inf)
+        for length, cols in _by_length(count, MIN_FIT + lag):
+            past = buf[lag:length, cols]
+            omega, coef, _ = fit_wave(past, STEP_S)
+            rise, _, _ = wave_ahead(omega, coef, STEP_S * np.arange(1, lag + 1))
+            seen = buf[:lag, cols][::-1]  # oldest first, as the forecast runs
+            err[cols] = np.sqrt(np.mean((past[0][None] + rise - seen) ** 2, axis=0))
+        good = err < self.predictable_m  # NaN positions: not predictable
+        self._good = np.where(good, self._good + 1, 0)
+        return (self._good >= self.sustain) & (count >= int(round(self.min_data_s / STEP_S)))
+
+    def command(self, k, accel: np.ndarray, tracker: CrestTracker) -> np.ndarray:
+        """``accel`` with the vertical axis of the docking vehicles planned by this law. A
+        non-finite network command stays non-finite, for the companion to refuse."""
+        z = -k.vehicle_pos_ned_m[:, D]
+        vz = -k.vehicle_vel_ned_m_s[:, D]
+        az = -k.vehicle_accel_ned_m_s2[:, D]
+        pad_up = -k.pad_pos_ned_m[:, D]
+        out = accel
+        live = ~self._handed_over
+        if live.any():
+            out = self._dock(z, vz, az, pad_up, accel, tracker, live)
+        self._flew = self._docking.copy()
+        self._flown += self._flew
+        self._track(z, vz, az, out)
+        return out
+
+    def _dock(self, z, vz, az, pad_up, accel, tracker, live) -> np.ndarray:
+        buf, count = tracker.buf, np.minimum(tracker.count, len(tracker.buf))
+        ok = self.predictable(buf, count) & live
+        fit = ok | self._docking
+        if not fit.any():
+            return accel
+        rows = np.flatnonzero(fit)
+        omega, coef = np.zeros(len(rows)), np.zeros((5, len(rows)))
+        for length, cols in _by_length(count[rows], MIN_FIT):
+            omega[cols], coef[:, cols], _ = fit_wave(buf[:length, rows[cols]], STEP_S)
+        grid = 0.05 * np.arange(65)  # the forecast's 3.2 s, for the next trough
+        _, vel_g, _ = wave_ahead(omega, coef, grid)
+        turn = (vel_g[:-1] < 0) & (vel_g[1:] >= 0)  # up-velocity from falling to rising
+        found = turn.any(axis=0)
+        t_trough = grid[np.argmax(turn, axis=0)]
+        gap = z[rows] - pad_up[rows] - self.touchdown_m
+        lo, hi = self.trough_s
+        start = ok[rows] & ~self._docking[rows] & found & (vel_g[0] < 0) & (t_trough > lo) & (t_trough < hi)
+        start &= gap > self.min_gap_m
+        new = rows[start]
+        self._docking[new] = True
+        self._tau[new], self._span[new], self._gap0[new] = t_trough[start], t_trough[start], gap[start]
+        lost = self._docking[rows] & ~start & self._lost(gap, rows)
+        self._docking[rows[lost]] = False  # the network's until the next crest starts a new plan
+        fly = self._docking[rows]
+        if not fly.any():
+            return accel
+        r = rows[fly]
+        down = self._plan(z[r], vz[r], az[r], pad_up[r], omega[fly], coef[:, fly], r)
+        self._tau[r] -= STEP_S
+        out = accel.copy()
+        finite = np.isfinite(accel[r]).all(axis=1)
+        out[r, D] = np.where(finite, down, np.nan)
+        return out
+
+    def _gap_ref(self, tau: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The planned gap over the touchdown height and its rate, ``tau`` s before the
+        trough (negative: after it), for the docking vehicles ``r``: ``g0`` at the start,
+        closing at ``settle_m_s`` through zero at the trough and on, to at most
+        ``FLOOR_M`` into the deck."""
+        close = self.settle_m_s
+        span = np.maximum(self._span[r], STEP_S)
+        gap0 = self._gap0[r]
+        curve = (gap0 - close * span) / span**2  # gap = close tau + curve tau^2
+        ahead = tau > 0
+        gap = np.where(ahead, close * tau + curve * tau**2, close * tau)
+        rate = np.where(ahead, -close - 2.0 * curve * tau, -close)
+        floor = -self.touchdown_m - self.FLOOR_M
+        return np.maximum(gap, floor), np.where(gap > floor, rate, 0.0)
+
+    FLOOR_M = 0.05  # the plan's deepest: this far into the deck (it presses on it, no more)
+    LOST_M = 0.4  # a docking vehicle this far over its plan's gap after the trough waits again...
+    OVERDUE_S = 3.0  # ...and so does one still not down this long after the planned trough
+
+    def _lost(self, gap: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Which docking vehicles of ``rows`` (their gap over the touchdown height ``gap``)
+        left the plan after its trough: a contact the companion called and the autopilot
+        refused leaves a vehicle resuming well over it, and the plan carried on from there
+        would dive for the deck. They go back to waiting for a crest (:meth:`_dock`)."""
+        tau = self._tau[rows]
+        want, _ = self._gap_ref(tau, rows)
+        return ((tau < 0) & (gap - want > self.LOST_M)) | (tau < -self.OVERDUE_S)
+
+    def _plan(self, z, vz, az, pad_up, omega, coef, r) -> np.ndarray:
+        """The first planned command (down, m/s^2) of the docking vehicles ``r``."""
+        p = self.planner
+        j = np.arange(1, HORIZON + 1) * STEP_S + self.lead_s
+        rise, vel, _ = wave_ahead(omega, coef, j)
+        _, _, acc_mid = wave_ahead(omega, coef, j - 0.5 * STEP_S)
+        gap, gap_rate = self._gap_ref(self._tau[r][None, :] - j[:, None], r)
+        p_ref = pad_up[None, :] + rise + self.touchdown_m + gap
+        v_ref = vel + gap_rate
+        x0 = self.model_state[:, r].copy()
+        x0[POS], x0[VEL], x0[ACC] = z, vz, az
+        if self.lead_s > 0:  # where the vehicle will be when this command acts: the last one held
+            x0 = self._lead.ad @ x0 + self._lead.bd[:, None] * self._last_up[r][None, :]
+        resid = np.vstack(
+            [
+                p_ref - (p.free_p @ x0 + p.forced_p @ acc_mid),
+                np.sqrt(p.w_v) * (v_ref - (p.free_v @ x0 + p.forced_v @ acc_mid)),
+            ]
+        )
+        lim = self.accel_limit_m_s2
+        delta = box_qp(p.hessian, p.stack.T @ resid, -lim - acc_mid, lim - acc_mid, p.gain @ resid)
+        return -(acc_mid[0] + delta[0])
+
+    def _track(self, z, vz, az, out) -> None:
+        """Carry the inner-loop model one step on the vertical command returned."""
+        x = self.model_state.copy()
+        x[POS], x[VEL], x[ACC] = z, vz, az
+        u = np.nan_to_num(-out[:, D])
+        self.model_state = self._model.ad @ np.nan_to_num(x) + self._model.bd[:, None] * u[None, :]
+        self._last_up = u

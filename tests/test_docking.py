@@ -1,0 +1,224 @@
+"""The deck dock (``descent: ...wave-dock-v1``, ``companion.docking``): the wave forecast,
+the planner, the predictability gate, the handover, the chain of descent laws, and the
+dock flown on the shipped network."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from companion.docking import HORIZON, STEP_S, WaveDock, box_qp, dock_planner
+from companion.guidance import DescentChain, Kinematics, PpoGuidance, make_descent
+from companion.observation import DESCENT_LAWS, HEAVE_LAGS_S, accel_to_action
+from companion.policy import SHIPPED_POLICY, load_policy
+from training.env import LandingCore
+from training.evaluate import run_episodes, scenario_config, summarise
+from vsqp_common.crest_fit import MEMORY_S, SCHEDULES, CrestTracker, fit_wave, wave_ahead
+from vsqp_common.inner_loop import discretise
+
+D = 2
+
+
+def _paper_like(t: np.ndarray, walk_seed: int | None = 0) -> np.ndarray:
+    """A two-harmonic deck (0.2 Hz, 0.8 m) with the paper's random walk (0.01 m a step)."""
+    up = 0.8 * np.sin(1.26 * t + 0.3) + 0.16 * np.sin(2.52 * t + 1.1)
+    if walk_seed is not None:
+        up = up + np.cumsum(np.random.default_rng(walk_seed).normal(scale=0.01, size=len(t)))
+    return up
+
+
+def _kin(vehicle_up: np.ndarray, pad_up: np.ndarray, vehicle_vel_up=None) -> Kinematics:
+    n = len(vehicle_up)
+    z = np.zeros((n, 3))
+    veh, pad, vel = z.copy(), z.copy(), z.copy()
+    veh[:, D], pad[:, D] = -vehicle_up, -pad_up
+    if vehicle_vel_up is not None:
+        vel[:, D] = -np.asarray(vehicle_vel_up)
+    return Kinematics(veh, vel, z.copy(), pad, z.copy(), z.copy(), np.zeros((n, len(HEAVE_LAGS_S))))
+
+
+def test_the_wave_forecast_of_a_two_harmonic_deck_is_its_future():
+    t = np.arange(200) * STEP_S
+    up = _paper_like(t, walk_seed=None)
+    omega, coef, rms = fit_wave(up[::-1, None], STEP_S)  # newest first
+    assert rms[0] < 1e-3 and abs(omega[0] - 1.26) < 5e-3
+    ahead = np.linspace(0.0, 3.0, 31)
+    rise, vel, acc = wave_ahead(omega, coef, ahead)
+    future = t[-1] + ahead
+    np.testing.assert_allclose(rise[:, 0], _paper_like(future, None) - up[-1], atol=5e-3)
+    want_vel = 0.8 * 1.26 * np.cos(1.26 * future + 0.3) + 0.16 * 2.52 * np.cos(2.52 * future + 1.1)
+    want_acc = -0.8 * 1.26**2 * np.sin(1.26 * future + 0.3) - 0.16 * 2.52**2 * np.sin(2.52 * future + 1.1)
+    np.testing.assert_allclose(vel[:, 0], want_vel, atol=1e-2)
+    np.testing.assert_allclose(acc[:, 0], want_acc, atol=2e-2)
+
+
+def test_the_bounded_plan_is_the_least_squares_one_inside_its_bounds_and_within_them_outside():
+    rng = np.random.default_rng(1)
+    p = dock_planner()
+    resid = rng.normal(scale=0.05, size=(2 * HORIZON, 3))
+    free = p.gain @ resid
+    wide = np.full_like(free, 100.0)
+    np.testing.assert_allclose(box_qp(p.hessian, p.stack.T @ resid, -wide, wide, free), free, atol=1e-9)
+    big = resid * 200.0
+    lo, hi = np.full_like(free, -2.5), np.full_like(free, 2.5)
+    x = box_qp(p.hessian, p.stack.T @ big, lo, hi, p.gain @ big, iters=300)
+    assert np.all(x >= lo - 1e-12) and np.all(x <= hi + 1e-12)
+    cost = lambda u: 0.5 * u @ p.hessian @ u - (p.stack.T @ big[:, 0]) @ u  # noqa: E731
+    clipped = np.clip(p.gain @ big, lo, hi)[:, 0]
+    assert cost(x[:, 0]) <= cost(clipped) + 1e-9  # no worse than clipping the free solution
+
+
+def test_the_planner_flown_on_its_model_closes_on_a_moving_reference_without_lag():
+    """Receding horizon on the inner-loop model: a reference moving as a fast deck (1 m/s
+    peak) is tracked within a few centimetres once the start transient is gone, where the
+    model's 0.4 s response alone lags it by decimetres."""
+    p, m = dock_planner(), discretise(4, STEP_S)
+    x = np.zeros((m.n_states, 1))
+    j = np.arange(1, HORIZON + 1) * STEP_S
+    errs = []
+    for step in range(100):
+        t = step * STEP_S
+        ref = lambda s: 0.8 * np.sin(1.26 * s)  # noqa: E731
+        p_ref = ref(t + j)[:, None]
+        v_ref = (0.8 * 1.26 * np.cos(1.26 * (t + j)))[:, None]
+        a_nom = (-0.8 * 1.26**2 * np.sin(1.26 * (t + j - 0.5 * STEP_S)))[:, None]
+        resid = np.vstack(
+            [
+                p_ref - (p.free_p @ x + p.forced_p @ a_nom),
+                np.sqrt(p.w_v) * (v_ref - (p.free_v @ x + p.forced_v @ a_nom)),
+            ]
+        )
+        u = a_nom[0] + box_qp(p.hessian, p.stack.T @ resid, -2.5 - a_nom, 2.5 - a_nom, p.gain @ resid)[0]
+        assert abs(u[0]) <= 2.5 + 1e-9
+        x = m.ad @ x + m.bd[:, None] * u[None, :]
+        errs.append(float(x[0, 0] - ref(t + STEP_S)))
+    assert np.max(np.abs(errs[40:])) < 0.03
+
+
+def _ever_predictable(scenario: str, decks: int, watch_s: float = 25.0) -> np.ndarray:
+    """Which of the scenario's first decks (seeds 0...) the gate passes within ``watch_s``,
+    the vehicle held out of the way."""
+    cfg = replace(scenario_config(scenario), start_height_m=30.0, max_episode_s=60.0)
+    core = LandingCore(decks, cfg, seeds=list(range(decks)))
+    core.reset_envs(np.arange(decks))
+    dock, tracker = WaveDock(decks), CrestTracker(decks, STEP_S, SCHEDULES["v3"])
+    ever = np.zeros(decks, dtype=bool)
+    for step in range(int(round(watch_s / STEP_S))):
+        tracker.push(-core.seen().pad_pos_ned_m[:, D])
+        verdict = dock.predictable(tracker.buf, np.minimum(tracker.count, len(tracker.buf)))
+        assert step >= 99 or not verdict.any()  # nothing before 10 s of deck
+        ever |= verdict
+        core.step(accel_to_action(-core.vehicle.vel_ned_m_s))
+    return ever
+
+
+def test_paper_decks_read_predictable_and_sea_state_5_does_not():
+    """The gate on the env's own decks (25 s each): 36 of the paper's first 40 and none of
+    sea state 5's pass it (sea state 3: 4 of 40, sea state 4: 1)."""
+    assert _ever_predictable("paper", 10).sum() >= 8
+    assert not _ever_predictable("seastate:5", 20).any()
+
+
+def test_the_dock_flies_only_the_vertical_and_a_handover_is_for_good():
+    t = np.arange(400) * STEP_S
+    deck = _paper_like(t, 0)
+    dock = WaveDock(1)
+    dock.LOST_M = np.inf  # a vehicle held still leaves any plan: here the handovers are the companion's
+    tracker = CrestTracker(1, STEP_S, SCHEDULES["v3"])
+    net = np.array([[0.2, -0.1, 0.4]])
+    vehicle, docked_at = 2.0, None
+    for step, up in enumerate(deck):
+        tracker.push(np.array([up]))
+        out = dock.command(_kin(np.array([vehicle]), np.array([up])), net, tracker)
+        np.testing.assert_array_equal(out[:, :2], net[:, :2])
+        if dock.flew[0]:
+            docked_at = step if docked_at is None else docked_at
+            assert out[0, D] != net[0, D] and abs(out[0, D]) <= 2.5
+        else:
+            np.testing.assert_array_equal(out, net)
+        if docked_at is not None and step == docked_at + 5:
+            nan = dock.command(_kin(np.array([vehicle]), np.array([up])), np.full((1, 3), np.nan), tracker)
+            assert np.isnan(nan[0, D])  # a non-finite network command stays non-finite
+            dock.hand_over(slice(None))
+        if docked_at is not None and step > docked_at + 5:
+            assert not dock.flew[0] and dock.handed_over[0]
+            np.testing.assert_array_equal(out, net)
+        vehicle = max(vehicle, up + 1.5)  # held over the deck
+    assert docked_at is not None and docked_at >= 100  # after 10 s of deck, not before
+    assert dock.flown_steps[0] == 7  # five steps docked, the NaN one, then handed over
+
+
+def test_the_chain_flies_its_laws_in_turn_and_a_hold_hands_each_over():
+    chain = make_descent("calm-fast-v1+wave-dock-v1", 2)
+    assert isinstance(chain, DescentChain) and chain.name == "calm-fast-v1+wave-dock-v1"
+    assert [type(law).__name__ for law in chain.laws] == ["CalmDescent", "WaveDock"]
+    chain.hand_over(np.array([1]))
+    assert chain.handed_over.tolist() == [False, True]
+    assert all(law.handed_over[1] for law in chain.laws)
+    chain.reset(slice(None))
+    assert not chain.handed_over.any() and not chain.flown_steps.any()
+    assert isinstance(make_descent("wave-dock-v1", 1), WaveDock)
+    for bad in ("wave-dock-v1+calm-fast-v1", "calm-fast-v1+bogus", "bogus"):
+        assert bad not in DESCENT_LAWS
+        with pytest.raises(ValueError, match="unknown descent law"):
+            make_descent(bad, 1)
+
+
+def _flown(descent: str, scenario: str, episodes: int) -> tuple[dict, np.ndarray]:
+    policy = replace(load_policy(SHIPPED_POLICY), descent=descent)
+    made = []
+
+    def factory(n):
+        made.append(PpoGuidance(policy, n))
+        return made[-1]
+
+    infos, _ = run_episodes(factory, scenario_config(scenario), episodes, seed=10000)
+    law = made[-1].descent
+    docked = law.laws[1].flown_steps > 0 if isinstance(law, DescentChain) else np.zeros(episodes, bool)
+    return summarise(infos, guidance="ppo", scenario=scenario, seed=10000), docked
+
+
+@pytest.mark.slow
+def test_the_dock_lands_the_paper_case_more_often_and_leaves_the_seas_to_the_network():
+    with_dock, docked = _flown("calm-fast-v1+wave-dock-v1", "paper", 100)
+    without, _ = _flown("calm-fast-v1", "paper", 100)
+    assert docked.mean() > 0.5
+    assert with_dock["success_rate"] > without["success_rate"]
+    assert with_dock["ttc"]["mean"] < without["ttc"]["mean"]
+    sea_dock, sea_docked = _flown("calm-fast-v1+wave-dock-v1", "seastate:5", 60)
+    sea, _ = _flown("calm-fast-v1", "seastate:5", 60)
+    assert sea_docked.mean() <= 0.05
+    assert sea_dock["success_rate"] >= sea["success_rate"] - 0.02
+    assert MEMORY_S == 20.0  # the dock's fits are on the tracker's 20 s
+
+
+def test_a_vehicle_off_its_plan_after_the_trough_or_overdue_waits_for_a_new_plan():
+    """A contact the companion calls and the autopilot refuses leaves the vehicle resuming
+    well over the plan's gap after its trough (the SITL's seed 7: 0.44 m over a plan 0.12 m
+    into the deck drove it down at 1.6 m/s, a 1.89 m/s crash). The dock then gives it to
+    the network until a later crest starts a new plan; so it does a vehicle still not down
+    ``OVERDUE_S`` after the planned trough."""
+    t = np.arange(400) * STEP_S
+    deck = _paper_like(t, 0)
+    for lost_m, overdue_s in ((WaveDock.LOST_M, np.inf), (np.inf, WaveDock.OVERDUE_S)):
+        dock = WaveDock(1)
+        dock.LOST_M, dock.OVERDUE_S = lost_m, overdue_s
+        tracker = CrestTracker(1, STEP_S, SCHEDULES["v3"])
+        net = np.zeros((1, 3))
+        flew = []
+        for up in deck:
+            tracker.push(np.array([up]))
+            dock.command(_kin(np.array([max(deck) + 1.0]), np.array([up])), net, tracker)  # held high
+            flew.append(bool(dock.flew[0]))
+            taus = dock._tau[0]
+        flew = np.array(flew, dtype=int)
+        starts = np.flatnonzero(np.diff(flew) == 1) + 1
+        stops = np.flatnonzero(np.diff(flew) == -1) + 1
+        assert len(starts) >= 2 and len(stops) >= 1 and stops[0] > starts[0]  # it let go, and planned again
+        assert not dock.handed_over[0]
+        first = (stops[0] - starts[0]) * STEP_S
+        if np.isfinite(overdue_s):
+            assert first > overdue_s  # the planned trough (0.8-3 s ahead) plus OVERDUE_S
+        else:
+            assert first < 3.0 + 1.5  # let go soon after its trough
+        assert np.isfinite(taus)
