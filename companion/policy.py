@@ -28,10 +28,12 @@ key                    content
                        the law's acceleration plus the action's, clipped), ``none``
                        (absent) or ``crest-hold-v1`` (``companion.observation.BASE_LAWS``).
                        Since 2026-12-18.
-``descent``            optional: a flight law for the descent's first metres over a calm
-                       deck, ``none`` (absent) or ``calm-fast-v1``
+``descent``            optional: flight laws for the vertical over a calm deck's first
+                       metres and a predictable deck's touchdown, ``none`` (absent),
+                       ``calm-fast-v1``, ``wave-dock-v1`` or ``calm-fast-v1+wave-dock-v1``
                        (``companion.observation.DESCENT_LAWS``). Not trained; set by
-                       ``python -m training.descent``. Since 2026-12-18 (later).
+                       ``python -m training.descent``. Since 2026-12-18 (later; the
+                       dock since its tenth session).
 =====================  ==============================================================
 
 The forward pass is SB3's deterministic ``predict``: normalise, MLP, action mean,
@@ -103,7 +105,7 @@ class Policy:
     base: str = "none"
     """The guidance law the action is added to (``companion.observation.BASE_LAWS``)."""
     descent: str = "none"
-    """The flight law of the descent over a calm deck (``companion.observation.DESCENT_LAWS``)."""
+    """The flight laws of the descent (``companion.observation.DESCENT_LAWS``)."""
 
     def __post_init__(self) -> None:
         try:
