@@ -50,6 +50,7 @@ from functools import lru_cache
 import numpy as np
 
 from companion.flight_law import HandoverBook
+from companion.observation import ACCEL_LIMIT_NED_M_S2
 from vsqp_common.crest_fit import CrestTracker, fit_wave, wave_ahead
 from vsqp_common.inner_loop import ACC, POS, VEL, discretise
 
@@ -133,17 +134,14 @@ class WaveDock(HandoverBook):
     trough_s: tuple[float, float] = (0.8, 3.0)
     touchdown_m: float = 0.1  # the gym's touchdown height: the gap is measured over it
     min_gap_m: float = 0.15
-    lead_s: float = 0.0  # the loop's dead time the plan looks past (state age plus command latency)
     settle_m_s: float = 0.05  # the gap's closing rate at the trough and after it, to the deck itself
-    accel_limit_m_s2: float = 2.5
+    accel_limit_m_s2: float = float(ACCEL_LIMIT_NED_M_S2[D])
     name: str = "wave-dock-v1"
 
     def __post_init__(self) -> None:
         self.planner = dock_planner()
         self._model = discretise(MODEL_ORDER, STEP_S)
         self.model_state = np.zeros((self._model.n_states, self.n))  # up-positive
-        self._last_up = np.zeros(self.n)
-        self._lead = discretise(MODEL_ORDER, self.lead_s) if self.lead_s > 0 else None
         self._open_book(self.n)
         self._docking = np.zeros(self.n, dtype=bool)
         self._good = np.zeros(self.n, dtype=int)
@@ -258,7 +256,7 @@ class WaveDock(HandoverBook):
     def _plan(self, z, vz, az, pad_up, omega, coef, r) -> np.ndarray:
         """The first planned command (down, m/s^2) of the docking vehicles ``r``."""
         p = self.planner
-        j = np.arange(1, HORIZON + 1) * STEP_S + self.lead_s
+        j = np.arange(1, HORIZON + 1) * STEP_S
         rise, vel, _ = wave_ahead(omega, coef, j)
         _, _, acc_mid = wave_ahead(omega, coef, j - 0.5 * STEP_S)
         gap, gap_rate = self._gap_ref(self._tau[r][None, :] - j[:, None], r)
@@ -266,8 +264,6 @@ class WaveDock(HandoverBook):
         v_ref = vel + gap_rate
         x0 = self.model_state[:, r].copy()
         x0[POS], x0[VEL], x0[ACC] = z, vz, az
-        if self.lead_s > 0:  # where the vehicle will be when this command acts: the last one held
-            x0 = self._lead.ad @ x0 + self._lead.bd[:, None] * self._last_up[r][None, :]
         resid = np.vstack(
             [
                 p_ref - (p.free_p @ x0 + p.forced_p @ acc_mid),
@@ -284,4 +280,3 @@ class WaveDock(HandoverBook):
         x[POS], x[VEL], x[ACC] = z, vz, az
         u = np.nan_to_num(-out[:, D])
         self.model_state = self._model.ad @ np.nan_to_num(x) + self._model.bd[:, None] * u[None, :]
-        self._last_up = u
