@@ -113,12 +113,17 @@ def box_qp(
     return x
 
 
+FIT_QUANTUM = 20  # fits use the newest multiple of this many positions: few lengths, their matrices cached
+
+
 def _by_length(count: np.ndarray, least: int):
-    """``(length, columns)`` for each distinct sample count of at least ``least``: a fit
-    uses each deck's own positions only (a tracker fills a reset deck's memory with its
-    first position)."""
-    for length in np.unique(count[count >= least]):
-        yield int(length), np.flatnonzero(count == length)
+    """``(length, columns)`` for each fit length of at least ``least``: a fit uses each
+    deck's own positions only (a tracker fills a reset deck's memory with its first
+    position), their newest multiple of ``FIT_QUANTUM`` (``crest_fit`` caches the
+    matrices of each length: a length a step would rebuild them every step)."""
+    length = (count // FIT_QUANTUM) * FIT_QUANTUM
+    for size in np.unique(length[length >= least]):
+        yield int(size), np.flatnonzero(length == size)
 
 
 @dataclass
