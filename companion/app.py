@@ -108,7 +108,7 @@ class CompanionConfig:
     (docs/reliability.md, "The 50 ms cell taken apart")."""
     max_lead_s: float = 0.4
     dock_max_round_trip_s: float = 0.05
-    """A policy file's deck dock (``wave-dock-v1``, ``companion.docking``) flies only over
+    """A policy file's deck dock (``wave-dock-v1`` or ``-v2``, ``companion.docking``) flies only over
     a loop this fast (TIMESYNC round trip; unknown counts as slow): it plans through the
     inner loop's lag, not the link's. Over a slower one its vehicle is the network's for
     good. Offline, 50 ms each way cost the dock 5 points more than the network

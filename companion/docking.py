@@ -38,6 +38,25 @@ What it does, per vehicle:
    back to the network until the next crest starts a new plan. The network always flies
    the horizontal.
 
+**Version 2** (``wave-dock-v2``, :class:`WaveDockV2`; shipped) adds four rules, each off
+in :class:`WaveDock`'s defaults so ``wave-dock-v1`` flies as it did:
+
+- *A second forecast test.* The fit up to 4 s ago must also forecast the 4 s since within
+  ``long_predictable_m`` (0.12 m). A sea's two-harmonic forecast sometimes passes the 2 s
+  test by luck, rarely both: it lets the 2 s test loosen to 0.05 m held for 5 steps, and
+  the gate passes sooner on the paper's decks.
+- *A calm deck is the network's.* A deck whose standard deviation is under ``min_sigma_m``
+  (0.1 m, the calm descent's own bound) is not docked: the absolute forecast test reads
+  every small motion predictable, and the measured records landed worse docked.
+- *A plan the vehicle cannot fly is not started.* The bounded plan's own prediction must
+  meet its trough within ``max_miss_m`` (0.3 m). A deck falling away faster than the
+  vehicle can follow it (the acceleration limit, the inner loop's lag) otherwise leaves it
+  0.5 m high at the trough, and the rising deck hits it.
+- *A slow deck docks at any phase.* Where the forecast deck accelerates under
+  ``slow_accel_m_s2`` (1 m/s^2) over the next 3.2 s, the plan touches down
+  ``gap / slow_close_m_s`` ahead (within ``trough_s``) instead of waiting for a trough: on
+  an 8-13 s deck the next trough often comes after the network has landed.
+
 The vehicle's inner-loop states beyond its measured position, velocity and acceleration
 come from the model run on the commands this law returned (:attr:`WaveDock.model_state`).
 """
@@ -141,6 +160,13 @@ class WaveDock(HandoverBook):
     min_gap_m: float = 0.15
     settle_m_s: float = 0.05  # the gap's closing rate at the trough and after it, to the deck itself
     accel_limit_m_s2: float = float(ACCEL_LIMIT_NED_M_S2[D])
+    # wave-dock-v2's rules (WaveDockV2); these defaults turn them off
+    long_test_s: float = 4.0  # a second forecast test: the fit up to this long ago, over the time since...
+    long_predictable_m: float = np.inf  # ...must err (rms) under this too
+    min_sigma_m: float = 0.0  # a deck calmer than this (standard deviation) is left to the network
+    max_miss_m: float = np.inf  # a plan whose bounded solution misses its trough by more is not started
+    slow_accel_m_s2: float = 0.0  # a deck whose forecast acceleration stays under this docks at any phase...
+    slow_close_m_s: float = 0.5  # ...planned to touch down in gap / this (within trough_s)
     name: str = "wave-dock-v1"
 
     def __post_init__(self) -> None:
@@ -167,7 +193,16 @@ class WaveDock(HandoverBook):
     def predictable(self, buf: np.ndarray, count: np.ndarray) -> np.ndarray:
         """Update and return which decks are predictable, from the tracker's positions
         ``buf`` ``(L, n)`` (newest first) and counts ``count`` ``(n,)``."""
-        lag = int(round(self.test_s / STEP_S))
+        err = self._forecast_error(buf, count, self.test_s) < self.predictable_m  # NaN positions: not predictable
+        if np.isfinite(self.long_predictable_m):
+            err &= self._forecast_error(buf, count, self.long_test_s) < self.long_predictable_m
+        self._good = np.where(err, self._good + 1, 0)
+        return (self._good >= self.sustain) & (count >= int(round(self.min_data_s / STEP_S)))
+
+    def _forecast_error(self, buf: np.ndarray, count: np.ndarray, test_s: float) -> np.ndarray:
+        """Per deck, the rms error of the wave fitted on its positions up to ``test_s`` ago
+        over the ``test_s`` since (inf where there are too few positions)."""
+        lag = int(round(test_s / STEP_S))
         err = np.full(self.n, np.inf)
         for length, cols in _by_length(count, MIN_FIT + lag):
             past = buf[lag:length, cols]
@@ -175,9 +210,7 @@ class WaveDock(HandoverBook):
             rise, _, _ = wave_ahead(omega, coef, STEP_S * np.arange(1, lag + 1))
             seen = buf[:lag, cols][::-1]  # oldest first, as the forecast runs
             err[cols] = np.sqrt(np.mean((past[0][None] + rise - seen) ** 2, axis=0))
-        good = err < self.predictable_m  # NaN positions: not predictable
-        self._good = np.where(good, self._good + 1, 0)
-        return (self._good >= self.sustain) & (count >= int(round(self.min_data_s / STEP_S)))
+        return err
 
     def command(self, k, accel: np.ndarray, tracker: CrestTracker) -> np.ndarray:
         """``accel`` with the vertical axis of the docking vehicles planned by this law. A
@@ -198,6 +231,8 @@ class WaveDock(HandoverBook):
     def _dock(self, z, vz, az, pad_up, accel, tracker, live) -> np.ndarray:
         buf, count = tracker.buf, np.minimum(tracker.count, len(tracker.buf))
         ok = self.predictable(buf, count) & live
+        if self.min_sigma_m > 0:
+            ok &= tracker.spread() >= self.min_sigma_m
         fit = ok | self._docking
         if not fit.any():
             return accel
@@ -206,13 +241,17 @@ class WaveDock(HandoverBook):
         for length, cols in _by_length(count[rows], MIN_FIT):
             omega[cols], coef[:, cols], _ = fit_wave(buf[:length, rows[cols]], STEP_S)
         grid = 0.05 * np.arange(65)  # the forecast's 3.2 s, for the next trough
-        _, vel_g, _ = wave_ahead(omega, coef, grid)
+        _, vel_g, acc_g = wave_ahead(omega, coef, grid)
         turn = (vel_g[:-1] < 0) & (vel_g[1:] >= 0)  # up-velocity from falling to rising
         found = turn.any(axis=0)
         t_trough = grid[np.argmax(turn, axis=0)]
         gap = z[rows] - pad_up[rows] - self.touchdown_m
         lo, hi = self.trough_s
-        start = ok[rows] & ~self._docking[rows] & found & (vel_g[0] < 0) & (t_trough > lo) & (t_trough < hi)
+        at_trough = found & (vel_g[0] < 0) & (t_trough > lo) & (t_trough < hi)
+        slow = np.abs(acc_g).max(axis=0) < self.slow_accel_m_s2
+        t_slow = np.clip(gap / self.slow_close_m_s, lo + STEP_S, hi - STEP_S)
+        t_trough = np.where(at_trough | ~slow, t_trough, t_slow)  # a slow deck's "trough": its touchdown
+        start = ok[rows] & ~self._docking[rows] & (at_trough | slow)
         start &= gap > self.min_gap_m
         new = rows[start]
         self._docking[new] = True
@@ -223,7 +262,13 @@ class WaveDock(HandoverBook):
         if not fly.any():
             return accel
         r = rows[fly]
-        down = self._plan(z[r], vz[r], az[r], pad_up[r], omega[fly], coef[:, fly], r)
+        down, miss = self._plan(z[r], vz[r], az[r], pad_up[r], omega[fly], coef[:, fly], r)
+        unmet = np.isin(r, new) & (miss > self.max_miss_m)  # a plan the vehicle cannot fly: not started
+        if unmet.any():
+            self._docking[r[unmet]] = False
+            r, down = r[~unmet], down[~unmet]
+            if not len(r):
+                return accel
         self._tau[r] -= STEP_S
         out = accel.copy()
         finite = np.isfinite(accel[r]).all(axis=1)
@@ -259,7 +304,10 @@ class WaveDock(HandoverBook):
         return ((tau < 0) & (gap - want > self.LOST_M)) | (tau < -self.OVERDUE_S)
 
     def _plan(self, z, vz, az, pad_up, omega, coef, r) -> np.ndarray:
-        """The first planned command (down, m/s^2) of the docking vehicles ``r``."""
+        """The first planned command (down, m/s^2) of the docking vehicles ``r``, and by how
+        far (m) the plan's own prediction of the vehicle misses the reference at the trough
+        (the bounds can make a plan unflyable: a deck falling away faster than the vehicle
+        can follow it down)."""
         p = self.planner
         j = np.arange(1, HORIZON + 1) * STEP_S
         rise, vel, _ = wave_ahead(omega, coef, j)
@@ -277,7 +325,11 @@ class WaveDock(HandoverBook):
         )
         lim = self.accel_limit_m_s2
         delta = box_qp(p.hessian, p.stack.T @ resid, -lim - acc_mid, lim - acc_mid, p.gain @ resid)
-        return -(acc_mid[0] + delta[0])
+        u = acc_mid + delta
+        at = np.clip(np.rint(self._tau[r] / STEP_S).astype(int), 1, HORIZON) - 1  # the trough's step
+        cols = np.arange(len(r))
+        miss = np.abs((p.free_p @ x0 + p.forced_p @ u)[at, cols] - p_ref[at, cols])
+        return -u[0], miss
 
     def _track(self, z, vz, az, out) -> None:
         """Carry the inner-loop model one step on the vertical command returned."""
@@ -285,3 +337,18 @@ class WaveDock(HandoverBook):
         x[POS], x[VEL], x[ACC] = z, vz, az
         u = np.nan_to_num(-out[:, D])
         self.model_state = self._model.ad @ np.nan_to_num(x) + self._model.bd[:, None] * u[None, :]
+
+
+@dataclass
+class WaveDockV2(WaveDock):
+    """``wave-dock-v2``: the dock with the rules :class:`WaveDock` turns off (module
+    docstring, "Version 2"), tuned on the paper's validation episodes and checked on Table
+    2's (docs/training_log.md, "The deck dock, version 2")."""
+
+    predictable_m: float = 0.05
+    sustain: int = 5
+    long_predictable_m: float = 0.12
+    min_sigma_m: float = 0.1
+    max_miss_m: float = 0.3
+    slow_accel_m_s2: float = 1.0
+    name: str = "wave-dock-v2"

@@ -155,8 +155,15 @@ flight). Names joined by ``+`` fly one after the other on each step's command.
                     tracker's positions has forecast the last 2 s within 0.04 m rms for 1 s
                     running (after 10 s of deck), a model-predictive touchdown in the deck's
                     next trough; the network elsewhere. A ``deck_crest`` layout only
-``calm-fast-v1+``   both: the calm descent, then the dock (the shipped file since 2026-12-18,
-``wave-dock-v1``    tenth session)
+``wave-dock-v2``    ``companion.docking.WaveDockV2``: the same dock, with a second test (the 4 s
+                    forecast within 0.12 m) that lets the first loosen to 0.05 m for 0.5 s;
+                    calm decks (under 0.1 m) left to the network; a plan not started that its
+                    own bounded solution misses by 0.3 m at the trough; and a deck forecast to
+                    accelerate under 1 m/s^2 docked at any phase
+``calm-fast-v1+``   both: the calm descent, then the dock (the shipped file from 2026-12-18,
+``wave-dock-v1``    tenth session, to the eleventh)
+``calm-fast-v1+``   the calm descent, then version 2 of the dock (the shipped file since
+``wave-dock-v2``    2026-12-18, eleventh session)
 ==================  ===========================================================================
 
 Why ``pd-v1``: the policies trained on all three axes hold the vehicle 0.13-0.18 m off
@@ -348,7 +355,14 @@ def check_base(base: str, layout: str, horizontal: str) -> str:
     return base
 
 
-DESCENT_LAWS = ("none", "calm-fast-v1", "wave-dock-v1", "calm-fast-v1+wave-dock-v1")
+DESCENT_LAWS = (
+    "none",
+    "calm-fast-v1",
+    "wave-dock-v1",
+    "calm-fast-v1+wave-dock-v1",
+    "wave-dock-v2",
+    "calm-fast-v1+wave-dock-v2",
+)
 
 
 def check_descent(descent: str, layout: str) -> str:

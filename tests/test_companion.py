@@ -1650,7 +1650,7 @@ class LawWithDock(PidRel):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.descent = make_descent("calm-fast-v1+wave-dock-v1", 1)
+        self.descent = make_descent("calm-fast-v1+wave-dock-v2", 1)
 
     def reset(self, index) -> None:
         super().reset(index)

@@ -3,11 +3,12 @@ the planner, the predictability gate, the handover, the chain of descent laws, a
 dock flown on the shipped network."""
 
 from dataclasses import replace
+from functools import partial
 
 import numpy as np
 import pytest
 
-from companion.docking import HORIZON, STEP_S, WaveDock, box_qp, dock_planner
+from companion.docking import HORIZON, STEP_S, WaveDock, WaveDockV2, box_qp, dock_planner
 from companion.guidance import DescentChain, Kinematics, PpoGuidance, make_descent
 from companion.observation import DESCENT_LAWS, HEAVE_LAGS_S, accel_to_action
 from companion.policy import SHIPPED_POLICY, load_policy
@@ -95,21 +96,25 @@ def test_the_planner_flown_on_its_model_closes_on_a_moving_reference_without_lag
     assert np.max(np.abs(errs[40:])) < 0.03
 
 
-def _ever_predictable(scenario: str, decks: int, watch_s: float = 25.0) -> np.ndarray:
-    """Which of the scenario's first decks (seeds 0...) the gate passes within ``watch_s``,
-    the vehicle held out of the way."""
+def _first_predictable(scenario: str, decks: int, make=WaveDock, watch_s: float = 25.0) -> np.ndarray:
+    """When (s) the gate of the dock ``make`` first passes each of the scenario's first
+    decks (seeds 0...) within ``watch_s`` (inf: never), the vehicle held out of the way."""
     cfg = replace(scenario_config(scenario), start_height_m=30.0, max_episode_s=60.0)
     core = LandingCore(decks, cfg, seeds=list(range(decks)))
     core.reset_envs(np.arange(decks))
-    dock, tracker = WaveDock(decks), CrestTracker(decks, STEP_S, SCHEDULES["v3"])
-    ever = np.zeros(decks, dtype=bool)
+    dock, tracker = make(decks), CrestTracker(decks, STEP_S, SCHEDULES["v3"])
+    first = np.full(decks, np.inf)
     for step in range(int(round(watch_s / STEP_S))):
         tracker.push(-core.seen().pad_pos_ned_m[:, D])
         verdict = dock.predictable(tracker.buf, np.minimum(tracker.count, len(tracker.buf)))
         assert step >= 99 or not verdict.any()  # nothing before 10 s of deck
-        ever |= verdict
+        first[verdict & np.isinf(first)] = step * STEP_S
         core.step(accel_to_action(-core.vehicle.vel_ned_m_s))
-    return ever
+    return first
+
+
+def _ever_predictable(scenario: str, decks: int, make=WaveDock) -> np.ndarray:
+    return np.isfinite(_first_predictable(scenario, decks, make))
 
 
 def test_paper_decks_read_predictable_and_sea_state_5_does_not():
@@ -117,6 +122,65 @@ def test_paper_decks_read_predictable_and_sea_state_5_does_not():
     sea state 5's pass it (sea state 3: 4 of 40, sea state 4: 1)."""
     assert _ever_predictable("paper", 10).sum() >= 8
     assert not _ever_predictable("seastate:5", 20).any()
+
+
+def test_version_2s_gate_passes_the_paper_decks_sooner_and_its_long_test_keeps_the_seas_out():
+    """``wave-dock-v2`` loosens the 2 s test (0.05 m for 5 steps) and adds the 4 s one. On
+    40 decks each: the paper's pass a median 13.6 s in (v1 15.1 s), 36 of them within 25 s
+    as with v1; sea state 3's 4 (v1 3), where the loosened 2 s test alone passes 18."""
+    v1, v2 = _first_predictable("paper", 40), _first_predictable("paper", 40, WaveDockV2)
+    assert np.isfinite(v2).sum() >= 32
+    assert np.median(v2) < np.median(v1) - 0.5
+    assert _ever_predictable("seastate:3", 40, WaveDockV2).sum() <= 6
+    short_only = partial(WaveDock, predictable_m=WaveDockV2.predictable_m, sustain=WaveDockV2.sustain)
+    assert _ever_predictable("seastate:3", 40, short_only).sum() >= 12
+    assert not _ever_predictable("seastate:5", 20, WaveDockV2).any()
+
+
+def _held(dock: WaveDock, deck: np.ndarray, over_m: float, follow: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Fly ``dock`` over ``deck`` with the vehicle held ``over_m`` over the deck's highest
+    point (``follow``: over the deck itself): which steps it flew, and which started a plan."""
+    tracker = CrestTracker(1, STEP_S, SCHEDULES["v3"])
+    flew = []
+    for up in deck:
+        tracker.push(np.array([up]))
+        vehicle = (up if follow else deck.max()) + over_m
+        dock.command(_kin(np.array([vehicle]), np.array([up])), np.zeros((1, 3)), tracker)
+        flew.append(bool(dock.flew[0]))
+    flew = np.array(flew)
+    return flew, flew & ~np.r_[False, flew[:-1]]
+
+
+def test_version_2_leaves_a_calm_deck_to_the_network():
+    """A 0.1 m deck (standard deviation 0.07 m) forecasts within centimetres, so v1 docks
+    on it; v2 leaves decks under ``min_sigma_m`` (the calm descent's 0.1 m) alone."""
+    t = np.arange(400) * STEP_S
+    calm = 0.125 * _paper_like(t, walk_seed=None) + np.cumsum(np.random.default_rng(2).normal(scale=0.002, size=len(t)))
+    assert calm[100:].std() < WaveDockV2.min_sigma_m
+    assert _held(WaveDock(1), calm, 1.0)[0].any()
+    assert not _held(WaveDockV2(1), calm, 1.0)[0].any()
+
+
+def test_version_2_starts_no_plan_its_vehicle_cannot_fly():
+    """8 m over the deck with the trough at most 3 s ahead, the bounded plan cannot bring the
+    vehicle down in time: v1 starts such plans, v2 none. 1 m over, both dock."""
+    deck = _paper_like(np.arange(400) * STEP_S, 0)
+    assert _held(WaveDock(1), deck, 8.0)[1].any()
+    assert not _held(WaveDockV2(1), deck, 8.0)[0].any()
+    assert _held(WaveDockV2(1), deck, 1.0)[1].any()
+
+
+def test_version_2_docks_a_slow_deck_at_any_phase():
+    """On a 0.09 Hz deck (forecast acceleration under 0.3 m/s^2) v2 starts plans while the
+    deck rises, where v1 waits for a crest to pass (falling, the trough 0.8-3 s ahead). The
+    vehicle follows the deck 0.6 m over it; each plan lets go after its touchdown time."""
+    t = np.arange(400) * STEP_S
+    deck = 0.75 * np.sin(0.55 * t) + np.cumsum(np.random.default_rng(4).normal(scale=0.01, size=len(t)))
+    rising = 0.75 * 0.55 * np.cos(0.55 * t) > 0.2  # the wave's own velocity, m/s
+    _, v1_starts = _held(WaveDock(1), deck, 0.6, follow=True)
+    _, v2_starts = _held(WaveDockV2(1), deck, 0.6, follow=True)
+    assert v1_starts.any() and not (v1_starts & rising).any()
+    assert (v2_starts & rising).sum() >= 2
 
 
 def test_the_dock_flies_only_the_vertical_and_a_handover_is_for_good():
@@ -158,6 +222,9 @@ def test_the_chain_flies_its_laws_in_turn_and_a_hold_hands_each_over():
     chain.reset(slice(None))
     assert not chain.handed_over.any() and not chain.flown_steps.any()
     assert isinstance(make_descent("wave-dock-v1", 1), WaveDock)
+    v2 = make_descent("calm-fast-v1+wave-dock-v2", 1)
+    assert isinstance(v2.laws[1], WaveDockV2) and v2.laws[1].name == "wave-dock-v2"
+    assert type(make_descent("calm-fast-v1+wave-dock-v1", 1).laws[1]) is WaveDock
     for bad in ("wave-dock-v1+calm-fast-v1", "calm-fast-v1+bogus", "bogus"):
         assert bad not in DESCENT_LAWS
         with pytest.raises(ValueError, match="unknown descent law"):
@@ -165,27 +232,43 @@ def test_the_chain_flies_its_laws_in_turn_and_a_hold_hands_each_over():
 
 
 def _flown(descent: str, scenario: str, episodes: int) -> tuple[dict, np.ndarray]:
+    """Fly ``descent`` on the shipped network: the summary, and which episodes the dock
+    flew before their touchdown (a batch slot goes on flying after its episode ends)."""
     policy = replace(load_policy(SHIPPED_POLICY), descent=descent)
-    made = []
+    flew = []  # which vehicles the dock flew at each step
 
     def factory(n):
-        made.append(PpoGuidance(policy, n))
-        return made[-1]
+        guidance = PpoGuidance(policy, n)
+        dock = guidance.descent.laws[1] if isinstance(guidance.descent, DescentChain) else None
+        step = guidance.accel
 
-    infos, _ = run_episodes(factory, scenario_config(scenario), episodes, seed=10000)
-    law = made[-1].descent
-    docked = law.laws[1].flown_steps > 0 if isinstance(law, DescentChain) else np.zeros(episodes, bool)
+        def accel(k, dt_s):
+            out = step(k, dt_s)
+            flew.append(dock.flew if dock is not None else np.zeros(n, bool))
+            return out
+
+        guidance.accel = accel
+        return guidance
+
+    infos, traj = run_episodes(factory, scenario_config(scenario), episodes, seed=10000, record_trajectories=True)
+    before_touchdown = np.isfinite(traj["height_m"][: len(flew)])  # the state each step was flown from
+    docked = (np.array(flew) & before_touchdown).any(axis=0)
     return summarise(infos, guidance="ppo", scenario=scenario, seed=10000), docked
 
 
 @pytest.mark.slow
 def test_the_dock_lands_the_paper_case_more_often_and_leaves_the_seas_to_the_network():
-    with_dock, docked = _flown("calm-fast-v1+wave-dock-v1", "paper", 100)
+    """The shipped chain against the calm descent alone and against version 1, on the
+    first 100 validation episodes. Docked before touchdown: v1 on 27 of them, v2 on 57 (the
+    tenth session counted 50 for v1, with the steps after touchdown)."""
+    with_dock, docked = _flown("calm-fast-v1+wave-dock-v2", "paper", 100)
+    v1, v1_docked = _flown("calm-fast-v1+wave-dock-v1", "paper", 100)
     without, _ = _flown("calm-fast-v1", "paper", 100)
-    assert docked.mean() >= 0.35  # 50 of these 100 (59 % of the 500 validation episodes)
+    assert docked.mean() > v1_docked.mean() + 0.1
     assert with_dock["success_rate"] > without["success_rate"]
+    assert with_dock["success_rate"] >= v1["success_rate"]
     assert with_dock["ttc"]["mean"] < without["ttc"]["mean"]
-    sea_dock, sea_docked = _flown("calm-fast-v1+wave-dock-v1", "seastate:5", 60)
+    sea_dock, sea_docked = _flown("calm-fast-v1+wave-dock-v2", "seastate:5", 60)
     sea, _ = _flown("calm-fast-v1", "seastate:5", 60)
     assert sea_docked.mean() <= 0.05
     assert sea_dock["success_rate"] >= sea["success_rate"] - 0.02

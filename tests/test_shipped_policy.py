@@ -14,7 +14,9 @@ shipped from then to 2026-12-17 (``training/configs/contact_tune.yaml``) 94 % (0
 observation (``training/configs/crest_contact.yaml``), lands 88.6 % of the 500 paper
 validation episodes (docs/training_log.md). With its deck dock (``descent:
 calm-fast-v1+wave-dock-v1``, 2026-12-18) it lands 92 % of these 50 (mean v_dz 0.32 m/s),
-so the success guard is raised to 85 %.
+so the success guard is raised to 85 %. With version 2 of the dock (``descent:
+calm-fast-v1+wave-dock-v2``, 2026-12-18, eleventh session) it lands all 50 (mean v_dz
+0.29 m/s), and the success guard is the issue's own 95 %; the v_dz guard stays at 0.40.
 """
 
 import pytest
@@ -22,7 +24,7 @@ import pytest
 from companion.policy import SHIPPED_POLICY, load_policy
 from training.evaluate import run_episodes, scenario_config, summarise
 
-MIN_SUCCESS = 0.85
+MIN_SUCCESS = 0.95
 MAX_MEAN_V_DZ_M_S = 0.40
 
 

@@ -1,10 +1,10 @@
 """Set a policy file's descent law: who flies the vertical over a calm deck's first metres
 and a predictable deck's touchdown.
 
-    python -m training.descent --policy FILE [--law calm-fast-v1+wave-dock-v1] [--out FILE]
+    python -m training.descent --policy FILE [--law calm-fast-v1+wave-dock-v2] [--out FILE]
 
 The laws (``companion.observation.DESCENT_LAWS``: ``companion.guidance.CalmDescent``,
-``companion.docking.WaveDock``, or both in a chain) are flight laws, not trained: the
+``companion.docking.WaveDock`` and ``WaveDockV2``, or a chain) are flight laws, not trained: the
 file's network, normalisation and trim are written unchanged,
 and ``--law none`` takes it off again. ``vsqp-train`` exports files without one; the shipped
 file got its own by this command (``make train`` runs it after the recipe;
@@ -22,7 +22,7 @@ from pathlib import Path
 from companion.observation import DESCENT_LAWS
 from companion.policy import PolicyFileError, load_policy, save_policy
 
-DEFAULT_LAW = "calm-fast-v1+wave-dock-v1"
+DEFAULT_LAW = "calm-fast-v1+wave-dock-v2"
 
 
 def run(policy_path: str | Path, law: str = DEFAULT_LAW, out: str | Path | None = None) -> Path:
