@@ -194,8 +194,8 @@ class WaveDock(HandoverBook):
         """Update and return which decks are predictable, from the tracker's positions
         ``buf`` ``(L, n)`` (newest first) and counts ``count`` ``(n,)``."""
         err = self._forecast_error(buf, count, self.test_s) < self.predictable_m  # NaN positions: not predictable
-        if np.isfinite(self.long_predictable_m):
-            err &= self._forecast_error(buf, count, self.long_test_s) < self.long_predictable_m
+        if np.isfinite(self.long_predictable_m) and err.any():  # only where the first test passed: half the cost
+            err &= self._forecast_error(buf, np.where(err, count, 0), self.long_test_s) < self.long_predictable_m
         self._good = np.where(err, self._good + 1, 0)
         return (self._good >= self.sustain) & (count >= int(round(self.min_data_s / STEP_S)))
 
