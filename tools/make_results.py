@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -182,10 +183,17 @@ def _command(run: Path) -> str:
 def describe_law(law) -> str:
     """One descent law of a policy file, in a phrase for the report's Policy line."""
     if isinstance(law, WaveDock):
-        return (
-            f"`companion.docking.WaveDock`: a model-predictive touchdown in the next trough of a deck whose "
+        text = (
+            f"`companion.docking.{type(law).__name__}`: a model-predictive touchdown in the next trough of a deck whose "
             f"two-harmonic fit forecasts {law.test_s:g} s within {law.predictable_m:g} m rms"
         )
+        if math.isfinite(law.long_predictable_m):
+            text += f" and {law.long_test_s:g} s within {law.long_predictable_m:g} m"
+        if law.min_sigma_m > 0:
+            text += f", its heave deviating at least {law.min_sigma_m:g} m"
+        if law.slow_accel_m_s2 > 0:
+            text += f" (at any phase where it accelerates under {law.slow_accel_m_s2:g} m/s^2)"
+        return text
     return (
         f"`companion.guidance.{type(law).__name__}`: a braking curve to {law.handover_m:g} m over a deck "
         f"whose heave deviates less than {law.calm_sigma_m:g} m"
