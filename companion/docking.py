@@ -38,7 +38,7 @@ What it does, per vehicle:
    back to the network until the next crest starts a new plan. The network always flies
    the horizontal.
 
-**Version 2** (``wave-dock-v2``, :class:`WaveDockV2`; shipped) adds four rules, each off
+**Version 2** (``wave-dock-v2``, :class:`WaveDockV2`; shipped) adds five rules, each off
 in :class:`WaveDock`'s defaults so ``wave-dock-v1`` flies as it did:
 
 - *A second forecast test.* The fit up to 4 s ago must also forecast the 4 s since within
@@ -56,6 +56,12 @@ in :class:`WaveDock`'s defaults so ``wave-dock-v1`` flies as it did:
   ``slow_accel_m_s2`` (1 m/s^2) over the next 3.2 s, the plan touches down
   ``gap / slow_close_m_s`` ahead (within ``trough_s``) instead of waiting for a trough: on
   an 8-13 s deck the next trough often comes after the network has landed.
+- *The vehicle's own gain.* From its reset on, the law runs the nominal model open loop on
+  every command sent (the network's too) and fits the ratio of the measured acceleration
+  to the model's, forgetting over ``gain_memory_s`` (5 s), bounded to ``gain_bounds``. It
+  plans in the vehicle's own acceleration and divides the command by that gain. A vehicle
+  answering 20 % short of the model missed its plans otherwise: the fault matrix's gain
+  -20 % cell landed 8 of the 13 it docked.
 
 The vehicle's inner-loop states beyond its measured position, velocity and acceleration
 come from the model run on the commands this law returned (:attr:`WaveDock.model_state`).
@@ -167,6 +173,9 @@ class WaveDock(HandoverBook):
     max_miss_m: float = np.inf  # a plan whose bounded solution misses its trough by more is not started
     slow_accel_m_s2: float = 0.0  # a deck whose forecast acceleration stays under this docks at any phase...
     slow_close_m_s: float = 0.5  # ...planned to touch down in gap / this (within trough_s)
+    learn_gain: bool = False  # plan with the vehicle's response gain, fitted on the flight so far
+    gain_memory_s: float = 5.0  # the fit's forgetting time
+    gain_bounds: tuple[float, float] = (0.6, 1.5)
     name: str = "wave-dock-v1"
 
     def __post_init__(self) -> None:
@@ -179,12 +188,16 @@ class WaveDock(HandoverBook):
         self._tau = np.zeros(self.n)  # s to the planned trough
         self._span = np.ones(self.n)  # s from the dock's start to the trough
         self._gap0 = np.zeros(self.n)
+        self._open = np.zeros((self._model.n_states, self.n))  # the model run open loop on the commands
+        self._sxy, self._sxx = np.zeros(self.n), np.zeros(self.n)  # the gain fit's sums
 
     def reset(self, index: np.ndarray | slice) -> None:
         self._reset_book(index)
         self._docking[index] = False
         self._good[index] = 0
         self.model_state[:, index] = 0.0
+        self._open[:, index] = 0.0
+        self._sxy[index] = self._sxx[index] = 0.0
 
     def hand_over(self, index: np.ndarray | slice) -> None:
         super().hand_over(index)
@@ -219,6 +232,8 @@ class WaveDock(HandoverBook):
         vz = -k.vehicle_vel_ned_m_s[:, D]
         az = -k.vehicle_accel_ned_m_s2[:, D]
         pad_up = -k.pad_pos_ned_m[:, D]
+        if self.learn_gain:
+            self._fit_gain(az)
         out = accel
         live = ~self._handed_over
         if live.any():
@@ -323,20 +338,42 @@ class WaveDock(HandoverBook):
                 np.sqrt(p.w_v) * (v_ref - (p.free_v @ x0 + p.forced_v @ acc_mid)),
             ]
         )
-        lim = self.accel_limit_m_s2
+        gain = self.gain[r]
+        lim = self.accel_limit_m_s2 * gain  # the vehicle's own acceleration at the command's limit
         delta = box_qp(p.hessian, p.stack.T @ resid, -lim - acc_mid, lim - acc_mid, p.gain @ resid)
         u = acc_mid + delta
         at = np.clip(np.rint(self._tau[r] / STEP_S).astype(int), 1, HORIZON) - 1  # the trough's step
         cols = np.arange(len(r))
         miss = np.abs((p.free_p @ x0 + p.forced_p @ u)[at, cols] - p_ref[at, cols])
-        return -u[0], miss
+        return -u[0] / gain, miss
 
     def _track(self, z, vz, az, out) -> None:
-        """Carry the inner-loop model one step on the vertical command returned."""
+        """Carry the inner-loop model one step on the vertical command returned (times the
+        fitted gain), and the open-loop model the gain is fitted on."""
         x = self.model_state.copy()
         x[POS], x[VEL], x[ACC] = z, vz, az
         u = np.nan_to_num(-out[:, D])
-        self.model_state = self._model.ad @ np.nan_to_num(x) + self._model.bd[:, None] * u[None, :]
+        self.model_state = self._model.ad @ np.nan_to_num(x) + self._model.bd[:, None] * (self.gain * u)[None, :]
+        self._open = self._model.ad @ self._open + self._model.bd[:, None] * u[None, :]
+
+    MIN_GAIN_DATA = 5.0  # (m/s^2)^2 of the model's acceleration before the fit is used
+
+    @property
+    def gain(self) -> np.ndarray:
+        """Per vehicle, the fitted ratio of its measured acceleration to the nominal model's
+        answer to the commands sent (1 without ``learn_gain`` or before enough data)."""
+        if not self.learn_gain:
+            return np.ones(self.n)
+        fitted = self._sxy / np.where(self._sxx > 0, self._sxx, 1.0)
+        return np.where(self._sxx >= self.MIN_GAIN_DATA, np.clip(fitted, *self.gain_bounds), 1.0)
+
+    def _fit_gain(self, az: np.ndarray) -> None:
+        """One step of the gain fit: the measured acceleration against the open-loop model's."""
+        keep = np.exp(-STEP_S / self.gain_memory_s)
+        y = self._open[ACC]
+        ok = np.isfinite(az)
+        self._sxy = np.where(ok, keep * self._sxy + np.nan_to_num(az) * y, self._sxy)
+        self._sxx = np.where(ok, keep * self._sxx + y * y, self._sxx)
 
 
 @dataclass
@@ -351,4 +388,5 @@ class WaveDockV2(WaveDock):
     min_sigma_m: float = 0.1
     max_miss_m: float = 0.3
     slow_accel_m_s2: float = 1.0
+    learn_gain: bool = True
     name: str = "wave-dock-v2"

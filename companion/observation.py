@@ -158,8 +158,9 @@ flight). Names joined by ``+`` fly one after the other on each step's command.
 ``wave-dock-v2``    ``companion.docking.WaveDockV2``: the same dock, with a second test (the 4 s
                     forecast within 0.12 m) that lets the first loosen to 0.05 m for 0.5 s;
                     calm decks (under 0.1 m) left to the network; a plan not started that its
-                    own bounded solution misses by 0.3 m at the trough; and a deck forecast to
-                    accelerate under 1 m/s^2 docked at any phase
+                    own bounded solution misses by 0.3 m at the trough; a deck forecast to
+                    accelerate under 1 m/s^2 docked at any phase; and the plan divided by
+                    the vehicle's response gain, fitted on the commands sent
 ``calm-fast-v1+``   both: the calm descent, then the dock (the shipped file from 2026-12-18,
 ``wave-dock-v1``    tenth session, to the eleventh)
 ``calm-fast-v1+``   the calm descent, then version 2 of the dock (the shipped file since

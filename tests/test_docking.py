@@ -305,3 +305,57 @@ def test_a_vehicle_off_its_plan_after_the_trough_or_overdue_waits_for_a_new_plan
         else:
             assert first < 3.0 + 1.5  # let go soon after its trough
         assert np.isfinite(taus)
+
+
+def test_version_2_fits_the_vehicles_response_gain_and_plans_with_it():
+    """A vehicle answering 80 % of the inner-loop model (the fault matrix's gain -20 % cell):
+    v2 fits that gain on the commands sent (the network's, before it docks) and divides
+    its plan by it; v1 plans on the nominal model. Offline, on 300 paper validation
+    episodes with the gain at 0.8, the dock's landings went from 66 % to 94.5 %
+    (docs/training_log.md)."""
+    m = discretise(4, STEP_S)
+    x = np.zeros(m.n_states)
+    v1, v2 = WaveDock(1), WaveDockV2(1)
+    tracker = CrestTracker(1, STEP_S, SCHEDULES["v3"])
+    rng = np.random.default_rng(5)
+    for step in range(150):
+        up_cmd = 1.5 * np.sin(0.9 * step * STEP_S) + rng.normal(scale=0.3)
+        z = np.zeros((1, 3))
+        veh, vel, acc = z.copy(), z.copy(), z.copy()
+        veh[0, D], vel[0, D], acc[0, D] = -(x[0] + 5.0), -x[1], -x[2]
+        k = Kinematics(veh, vel, acc, z.copy(), z.copy(), z.copy(), np.zeros((1, len(HEAVE_LAGS_S))))
+        tracker.push(np.zeros(1))  # a still deck: neither docks, both watch the commands
+        for dock in (v1, v2):
+            out = dock.command(k, np.array([[0.0, 0.0, -up_cmd]]), tracker)
+            assert out[0, D] == -up_cmd
+        x = m.ad @ x + m.bd * (0.8 * up_cmd)
+    assert v1.gain[0] == 1.0
+    assert abs(v2.gain[0] - 0.8) < 0.03
+    v2.gain_bounds = (0.9, 1.5)
+    assert v2.gain[0] == 0.9  # bounded
+    fresh = WaveDockV2(1)
+    assert fresh.gain[0] == 1.0  # nominal until the fit has seen enough
+
+
+def test_version_2_divides_its_plan_by_the_fitted_gain():
+    """The same flight, once with the gain fit set to 0.8 at the first docked step: there
+    the command is the nominal plan divided by 0.8 (the bounds, which scale with the gain,
+    set out of reach)."""
+    deck = _paper_like(np.arange(400) * STEP_S, 0)
+
+    def fly(set_gain_at: int | None) -> list[float]:
+        dock, tracker, out = WaveDockV2(1, accel_limit_m_s2=50.0), CrestTracker(1, STEP_S, SCHEDULES["v3"]), []
+        for step, up in enumerate(deck):
+            tracker.push(np.array([up]))
+            if step == set_gain_at:
+                dock._sxx[:] = 10.0 * dock.MIN_GAIN_DATA
+                dock._sxy[:] = 0.8 * dock._sxx
+            cmd = dock.command(_kin(np.array([up + 0.4]), np.array([up])), np.zeros((1, 3)), tracker)
+            out.append(float(cmd[0, D]) if dock.flew[0] else np.nan)
+        return out
+
+    nominal = np.array(fly(None))
+    step = int(np.flatnonzero(np.isfinite(nominal))[0])  # the first docked step
+    scaled = fly(step)
+    np.testing.assert_array_equal(scaled[:step], nominal[:step])
+    assert scaled[step] == pytest.approx(nominal[step] / 0.8, rel=1e-6)
