@@ -184,8 +184,8 @@ def describe_law(law) -> str:
     """One descent law of a policy file, in a phrase for the report's Policy line."""
     if isinstance(law, WaveDock):
         text = (
-            f"`companion.docking.{type(law).__name__}`: a model-predictive touchdown in the next trough of a deck whose "
-            f"two-harmonic fit forecasts {law.test_s:g} s within {law.predictable_m:g} m rms"
+            f"`companion.docking.{type(law).__name__}`: a model-predictive touchdown in the next trough of a deck "
+            f"whose two-harmonic fit forecasts {law.test_s:g} s within {law.predictable_m:g} m rms"
         )
         if math.isfinite(law.long_predictable_m):
             text += f" and {law.long_test_s:g} s within {law.long_predictable_m:g} m"
