@@ -256,3 +256,39 @@ def test_a_companion_that_fails_to_start_leaves_its_error_in_the_row():
     row = fault_matrix.run_landing(cell, "pid-rel", 0, 10.0, "paper", 30.0)
     assert row["companion_rc"] == 2 and row["companion_outcome"] == "none"
     assert "latency_lead" in row["companion_error"], row
+
+
+def test_a_blind_descents_files_are_kept_for_reading(tmp_path, monkeypatch):
+    """A landing the matrix counts as a blind descent (an unsafe contact in GUIDED, the
+    companion's summary without a touchdown record) leaves its files under ``keep_blind``;
+    a safe one leaves nothing. The three processes are stood in for: the SITL's report
+    and the companion's summary are written where their arguments say."""
+
+    class Proc:
+        def __init__(self, args, **kwargs):
+            if "--report-json" in args:
+                impact = 1.56 if "unsafe" in " ".join(args) else 0.2
+                report = {"touchdowns": [{"impact_m_s": impact, "offset_m": 0.1, "mode": "GUIDED"}]}
+                write_json_atomic(args[args.index("--report-json") + 1], report)
+
+        def terminate(self):
+            pass
+
+        def wait(self, timeout=None):
+            return 0
+
+    def call(args, **kwargs):
+        write_json_atomic(args[args.index("--summary-json") + 1], {"outcome": "aborted", "at_touchdown": None})
+        return 1
+
+    monkeypatch.setattr(fault_matrix.subprocess, "Popen", Proc)
+    monkeypatch.setattr(fault_matrix.subprocess, "call", call)
+    kept = tmp_path / "blind"
+    unsafe = fault_matrix.Cell("unsafe", sitl=("--note", "unsafe"))
+    row = fault_matrix.run_landing(unsafe, "ppo", 7, 1.0, "paper", 30.0, keep_blind=kept)
+    assert row["blind"] and row["unsafe_guided"]
+    folder = kept / "unsafe-ppo-7"
+    assert json.loads((folder / "summary.json").read_text())["outcome"] == "aborted"
+    assert (folder / "sitl.json").exists()
+    safe = fault_matrix.run_landing(fault_matrix.Cell("safe"), "ppo", 7, 1.0, "paper", 30.0, keep_blind=kept)
+    assert not safe["blind"] and sorted(p.name for p in kept.iterdir()) == ["unsafe-ppo-7"]

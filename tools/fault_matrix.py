@@ -10,6 +10,8 @@ truth of every touchdown), ``tools.fault_relay`` with the cell's faults, and
 cell, so the laws fly the same ship motion. Each landing appends one JSON line to
 ``OUT/landings.jsonl`` as it finishes (a killed run resumes where it stopped);
 ``OUT/table.md`` and, with ``--doc``, the table between the markers in the doc follow.
+A blind descent's files (summary, guidance trace, SITL truth) are kept in ``OUT/blind/``
+(every landing's, with the flight log, under ``OUT/landings/`` with ``--keep``).
 
 Per cell and law: success (the SITL saw a touchdown in GUIDED at <= 0.5 m/s relative
 to the deck and <= 0.5 m off the pad), mean and max ``v_rel_z`` (the SITL's impact speed),
@@ -33,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -105,14 +108,24 @@ DIAGNOSTIC_CELLS: list[Cell] = [
 
 
 def run_landing(
-    cell: Cell, guidance: str, seed: int, speedup: float, ship: str, timeout_s: float, keep: Path | None = None
+    cell: Cell,
+    guidance: str,
+    seed: int,
+    speedup: float,
+    ship: str,
+    timeout_s: float,
+    keep: Path | None = None,
+    keep_blind: Path | None = None,
 ) -> dict:
     """One landing through the relay; the row of the matrix's table. With ``keep``, the
-    landing's summary, SITL report, relay counts and companion log stay in that folder."""
+    landing's summary, SITL report, relay counts and companion log stay in that folder.
+    With ``keep_blind``, a blind descent's files (summary, guidance trace, SITL truth, relay
+    counts; no flight log) are copied there, so that a rare one can be read afterwards."""
+    name = f"{cell.name.replace(' ', '_').replace('/', '_')}-{guidance}-{seed}"
     with tempfile.TemporaryDirectory(prefix="vsqp-fault-") as tmp:
         tmp = Path(tmp)
         if keep is not None:
-            tmp = keep / f"{cell.name.replace(' ', '_').replace('/', '_')}-{guidance}-{seed}"
+            tmp = keep / name
             tmp.mkdir(parents=True, exist_ok=True)
         relay_port, comp_port = free_port(), free_port()
         py = sys.executable
@@ -171,9 +184,12 @@ def run_landing(
         except OSError:
             error = []
         loop = _loop(tmp)
-    touchdowns = truth.get("touchdowns", [])
-    first = touchdowns[0] if touchdowns else None
-    impact = abs(first["impact_m_s"]) if first else None
+        touchdowns = truth.get("touchdowns", [])
+        first = touchdowns[0] if touchdowns else None
+        impact = abs(first["impact_m_s"]) if first else None
+        blind = bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED" and _blind(summary))
+        if blind and keep is None and keep_blind is not None:
+            shutil.copytree(tmp, keep_blind / name, dirs_exist_ok=True)
     return {
         "cell": cell.name,
         "guidance": guidance,
@@ -189,7 +205,7 @@ def run_landing(
         "success": bool(first and first["mode"] == "GUIDED" and impact <= UNSAFE_M_S and first["offset_m"] <= 0.5),
         "unsafe": bool(first and impact > UNSAFE_M_S),
         "unsafe_guided": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED"),
-        "blind": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED" and _blind(summary)),
+        "blind": blind,
         "unsafe_in_hold": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED" and _in_hold(summary)),
         "aborted": summary.get("outcome") == "aborted",
         # the autopilot's word on the companion's touchdown (None: unconfirmed, or no touchdown)
@@ -315,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     print(f"fault matrix: {len(todo)} landings to fly ({len(have)} already in {log})", flush=True)
     with open(log, "a") as f, ThreadPoolExecutor(max(args.jobs, 1)) as pool:
-        run = (args.speedup, args.ship, args.timeout, keep)
+        run = (args.speedup, args.ship, args.timeout, keep, args.out / "blind")
         futures = [pool.submit(run_landing, c, law, s, *run) for c, law, s in todo]
         for i, fut in enumerate(futures, 1):
             row = fut.result()
