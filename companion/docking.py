@@ -246,7 +246,7 @@ class WaveDock(HandoverBook):
     def _dock(self, z, vz, az, pad_up, accel, tracker, live) -> np.ndarray:
         buf, count = tracker.buf, np.minimum(tracker.count, len(tracker.buf))
         ok = self.predictable(buf, count) & live
-        if self.min_sigma_m > 0:
+        if self.min_sigma_m > 0 and ok.any():
             ok &= tracker.spread() >= self.min_sigma_m
         fit = ok | self._docking
         if not fit.any():
@@ -255,19 +255,11 @@ class WaveDock(HandoverBook):
         omega, coef = np.zeros(len(rows)), np.zeros((5, len(rows)))
         for length, cols in _by_length(count[rows], MIN_FIT):
             omega[cols], coef[:, cols], _ = fit_wave(buf[:length, rows[cols]], STEP_S)
-        grid = 0.05 * np.arange(65)  # the forecast's 3.2 s, for the next trough
-        _, vel_g, acc_g = wave_ahead(omega, coef, grid)
-        turn = (vel_g[:-1] < 0) & (vel_g[1:] >= 0)  # up-velocity from falling to rising
-        found = turn.any(axis=0)
-        t_trough = grid[np.argmax(turn, axis=0)]
         gap = z[rows] - pad_up[rows] - self.touchdown_m
-        lo, hi = self.trough_s
-        at_trough = found & (vel_g[0] < 0) & (t_trough > lo) & (t_trough < hi)
-        slow = np.abs(acc_g).max(axis=0) < self.slow_accel_m_s2
-        t_slow = np.clip(gap / self.slow_close_m_s, lo + STEP_S, hi - STEP_S)
-        t_trough = np.where(at_trough | ~slow, t_trough, t_slow)  # a slow deck's "trough": its touchdown
-        start = ok[rows] & ~self._docking[rows] & (at_trough | slow)
-        start &= gap > self.min_gap_m
+        start, t_trough = np.zeros(len(rows), dtype=bool), np.zeros(len(rows))
+        may = np.flatnonzero(ok[rows] & ~self._docking[rows] & (gap > self.min_gap_m))  # could start a plan
+        if len(may):
+            start[may], t_trough[may] = self._touchdown_time(omega[may], coef[:, may], gap[may])
         new = rows[start]
         self._docking[new] = True
         self._tau[new], self._span[new], self._gap0[new] = t_trough[start], t_trough[start], gap[start]
@@ -289,6 +281,20 @@ class WaveDock(HandoverBook):
         finite = np.isfinite(accel[r]).all(axis=1)
         out[r, D] = np.where(finite, down, np.nan)
         return out
+
+    def _touchdown_time(self, omega: np.ndarray, coef: np.ndarray, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For decks that could start a plan (their fits, the gap over the touchdown height):
+        which can start one now, and the planned touchdown (s ahead). The next trough, just
+        past a crest with it ``trough_s`` ahead; on a slow deck, ``gap / slow_close_m_s``."""
+        grid = 0.05 * np.arange(65)  # the forecast's 3.2 s, for the next trough
+        _, vel_g, acc_g = wave_ahead(omega, coef, grid)
+        turn = (vel_g[:-1] < 0) & (vel_g[1:] >= 0)  # up-velocity from falling to rising
+        t_trough = grid[np.argmax(turn, axis=0)]
+        lo, hi = self.trough_s
+        at_trough = turn.any(axis=0) & (vel_g[0] < 0) & (t_trough > lo) & (t_trough < hi)
+        slow = np.abs(acc_g).max(axis=0) < self.slow_accel_m_s2
+        t_slow = np.clip(gap / self.slow_close_m_s, lo + STEP_S, hi - STEP_S)
+        return at_trough | slow, np.where(at_trough | ~slow, t_trough, t_slow)
 
     def _gap_ref(self, tau: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The planned gap over the touchdown height and its rate, ``tau`` s before the

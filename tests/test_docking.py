@@ -286,15 +286,9 @@ def test_a_vehicle_off_its_plan_after_the_trough_or_overdue_waits_for_a_new_plan
     for lost_m, overdue_s in ((WaveDock.LOST_M, np.inf), (np.inf, WaveDock.OVERDUE_S)):
         dock = WaveDock(1)
         dock.LOST_M, dock.OVERDUE_S = lost_m, overdue_s
-        tracker = CrestTracker(1, STEP_S, SCHEDULES["v3"])
-        net = np.zeros((1, 3))
-        flew = []
-        for up in deck:
-            tracker.push(np.array([up]))
-            dock.command(_kin(np.array([max(deck) + 1.0]), np.array([up])), net, tracker)  # held high
-            flew.append(bool(dock.flew[0]))
-            taus = dock._tau[0]
-        flew = np.array(flew, dtype=int)
+        flew, _ = _held(dock, deck, 1.0)  # held high
+        taus = dock._tau[0]
+        flew = flew.astype(int)
         starts = np.flatnonzero(np.diff(flew) == 1) + 1
         stops = np.flatnonzero(np.diff(flew) == -1) + 1
         assert len(starts) >= 2 and len(stops) >= 1 and stops[0] > starts[0]  # it let go, and planned again

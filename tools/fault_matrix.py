@@ -187,7 +187,8 @@ def run_landing(
         touchdowns = truth.get("touchdowns", [])
         first = touchdowns[0] if touchdowns else None
         impact = abs(first["impact_m_s"]) if first else None
-        blind = bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED" and _blind(summary))
+        unsafe_guided = bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED")
+        blind = unsafe_guided and _blind(summary)
         if blind and keep is None and keep_blind is not None:
             shutil.copytree(tmp, keep_blind / name, dirs_exist_ok=True)
     return {
@@ -204,9 +205,9 @@ def run_landing(
         "touchdown_mode": first["mode"] if first else None,
         "success": bool(first and first["mode"] == "GUIDED" and impact <= UNSAFE_M_S and first["offset_m"] <= 0.5),
         "unsafe": bool(first and impact > UNSAFE_M_S),
-        "unsafe_guided": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED"),
+        "unsafe_guided": unsafe_guided,
         "blind": blind,
-        "unsafe_in_hold": bool(first and impact > UNSAFE_M_S and first["mode"] == "GUIDED" and _in_hold(summary)),
+        "unsafe_in_hold": unsafe_guided and _in_hold(summary),
         "aborted": summary.get("outcome") == "aborted",
         # the autopilot's word on the companion's touchdown (None: unconfirmed, or no touchdown)
         "confirmed_by": summary.get("touchdown_confirmed_by"),
