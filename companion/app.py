@@ -107,12 +107,13 @@ class CompanionConfig:
     downlink-only delay it helped, on the fault matrix's symmetric 50 ms cell it did not
     (docs/reliability.md, "The 50 ms cell taken apart")."""
     max_lead_s: float = 0.4
-    dock_max_round_trip_s: float = 0.05
+    dock_max_round_trip_s: float = 0.25
     """A policy file's deck dock (``wave-dock-v1`` or ``-v2``, ``companion.docking``) flies only over
-    a loop this fast (TIMESYNC round trip; unknown counts as slow): it plans through the
-    inner loop's lag, not the link's. Over a slower one its vehicle is the network's for
-    good. Offline, 50 ms each way cost the dock 5 points more than the network
-    (docs/training_log.md); lost commands and gusts cost it less."""
+    a loop this fast (TIMESYNC round trip; unknown counts as slow). It plans through the
+    loop's delay, told the round trip each tick (``WaveDock.set_loop_delay``, at most
+    ``companion.docking.MAX_LEAD_S``); over a slower loop its vehicle is the network's for
+    good. Offline, 50 ms each way and 10 % of the commands lost: 92.5 % told the delay,
+    77.5 % not, the network alone 83 % (docs/training_log.md, "The dock through the link")."""
     accel_model: bool = False
     """Carry the vehicle's measured acceleration from its IMU sample's instant to the
     guidance step's with the inner-loop model driven by the targets sent
@@ -815,7 +816,8 @@ class Companion:
     TIMESYNC_PERIOD_S = 1.0  # wall seconds between TIMESYNC requests
 
     def _gate_dock(self, now: float) -> None:
-        """Hand the deck dock's vehicle to the network for good over a slow loop
+        """Tell the deck dock the loop's delay, the TIMESYNC round trip (less the latency
+        lead already flown); hand its vehicle to the network for good over a slow loop
         (``dock_max_round_trip_s``; no TIMESYNC echo yet counts as slow)."""
         if self.dock is None or self.dock.handed_over[0]:
             return
@@ -825,6 +827,8 @@ class Companion:
             shown = "unknown" if rtt is None else f"{1000 * rtt:.0f} ms"
             limit = f"{1000 * self.cfg.dock_max_round_trip_s:.0f} ms"
             self.log(f"deck dock off: the loop's round trip is {shown} (at most {limit})")
+            return
+        self.dock.set_loop_delay(slice(None), max(rtt - self.lead_s(), 0.0))
 
     def predicted(self, k: Kinematics, now: float) -> Kinematics:
         """The state ``lead_s`` ahead (``latency_lead``), extrapolated as between messages."""
@@ -1332,5 +1336,6 @@ class Companion:
         law = self.descent_law
         out["descent_law_s"] = None if law is None else float(law.flown_steps[0]) / self.cfg.rate_hz
         out["dock_s"] = None if self.dock is None else float(self.dock.flown_steps[0]) / self.cfg.rate_hz  # of those
+        out["dock_loop_delay_s"] = None if self.dock is None else float(self.dock.loop_delay_s[0])  # the last told
         out["messages"] = dict(self.counts, rejected_vehicle=self.vehicle.rejected, rejected_ship=self.ship.rejected)
         return out

@@ -65,6 +65,16 @@ in :class:`WaveDock`'s defaults so ``wave-dock-v1`` flies as it did:
 
 The vehicle's inner-loop states beyond its measured position, velocity and acceleration
 come from the model run on the commands this law returned (:attr:`WaveDock.model_state`).
+
+**The loop's delay** (:meth:`WaveDock.set_loop_delay`; the companion tells it the TIMESYNC
+round trip each tick, ``run_episodes`` the env's own delays). A state ``d_obs`` old and a
+command acting ``d_cmd`` late make a loop ``L = d_obs + d_cmd`` long, and only the sum
+matters: the plan starts from the model carried ``L`` on from the observation, on the
+commands returned before this one (each acts from ``L`` minus its age in steps), against
+the deck forecast ``L`` ahead; the tracked model and the gain fit's open-loop model run
+as late. Untold, 50 ms each way (10 % of the commands lost) cost the dock 22 points offline
+as the SITL flies, more than the network lost; told, 6 (docs/training_log.md, "The dock
+through the link"). 0 (the default) flies as before.
 """
 
 from __future__ import annotations
@@ -84,6 +94,9 @@ HORIZON = 30  # planning steps of STEP_S
 STEP_S = 0.1  # the guidance step the plan is made in (the policy's)
 MODEL_ORDER = 4  # the inner-loop model the plan predicts with (the env's)
 MIN_FIT = 60  # positions a fit needs (6 s at 0.1 s)
+LEAD_SUBSTEPS = 10  # the loop's delay is flown in steps of STEP_S / this
+MAX_LEAD_S = 0.3  # the longest loop delay planned through
+LEAD_HISTORY = 1 + int(np.ceil(MAX_LEAD_S / STEP_S))  # commands kept: those a delay that long leaves in flight
 
 
 @dataclass(frozen=True)
@@ -190,6 +203,9 @@ class WaveDock(HandoverBook):
         self._gap0 = np.zeros(self.n)
         self._open = np.zeros((self._model.n_states, self.n))  # the model run open loop on the commands
         self._sxy, self._sxx = np.zeros(self.n), np.zeros(self.n)  # the gain fit's sums
+        self._fine = discretise(MODEL_ORDER, STEP_S / LEAD_SUBSTEPS)
+        self._sent = np.zeros((LEAD_HISTORY, self.n))  # the commands returned (up, m/s^2), newest first
+        self._lead_q = np.zeros(self.n, dtype=int)  # the loop's delay, in substeps (set_loop_delay)
 
     def reset(self, index: np.ndarray | slice) -> None:
         self._reset_book(index)
@@ -198,6 +214,38 @@ class WaveDock(HandoverBook):
         self.model_state[:, index] = 0.0
         self._open[:, index] = 0.0
         self._sxy[index] = self._sxx[index] = 0.0
+        self._sent[:, index] = 0.0
+
+    def set_loop_delay(self, index: np.ndarray | slice, delay_s: np.ndarray | float) -> None:
+        """The loop's delay for the vehicles ``index``: how old their state is when it
+        reaches this law plus how late a command acts on board (s; the companion's TIMESYNC
+        round trip), at most ``MAX_LEAD_S``. The plan starts from the state predicted that
+        far ahead on the commands already returned, against the deck forecast as far
+        ahead; the gain is fitted on the model run as late. 0 (the default): none."""
+        delay = np.clip(np.nan_to_num(np.asarray(delay_s, float)), 0.0, MAX_LEAD_S)
+        self._lead_q[index] = np.rint(delay * LEAD_SUBSTEPS / STEP_S).astype(int)
+
+    @property
+    def loop_delay_s(self) -> np.ndarray:
+        """Per vehicle, the loop delay planned through (s, in steps of ``STEP_S / LEAD_SUBSTEPS``)."""
+        return self._lead_q * (STEP_S / LEAD_SUBSTEPS)
+
+    def _advance(self, x: np.ndarray, rows: np.ndarray, scale: np.ndarray, last: int, newest: int) -> np.ndarray:
+        """The model's states ``x`` ``(ns, len(rows))`` at the observation's instant carried
+        over its first ``last`` substeps after it (each vehicle at most its loop delay
+        further when ``newest`` is 1), each substep under the command acting on board then.
+        A command returned ``m`` steps before the newest acts from the delay minus ``m``
+        steps on; ``newest`` is the age in steps of ``_sent``'s first (0: returned this step,
+        1: the step before). ``scale``: the vehicles' gains on the command."""
+        q = self._lead_q[rows]
+        sent = self._sent[:, rows]
+        cols = np.arange(len(rows))
+        for i in range(last):
+            age = -((i - q) // LEAD_SUBSTEPS)  # steps before this step's command, of the one acting at substep i
+            u = sent[np.clip(age - newest, 0, LEAD_HISTORY - 1), cols] * scale
+            nxt = self._fine.ad @ x + self._fine.bd[:, None] * u[None, :]
+            x = nxt if newest == 0 else np.where((i < q)[None, :], nxt, x)
+        return x
 
     def hand_over(self, index: np.ndarray | slice) -> None:
         super().hand_over(index)
@@ -330,35 +378,46 @@ class WaveDock(HandoverBook):
         (the bounds can make a plan unflyable: a deck falling away faster than the vehicle
         can follow it down)."""
         p = self.planner
-        j = np.arange(1, HORIZON + 1) * STEP_S
+        lead = self._lead_q[r] * (STEP_S / LEAD_SUBSTEPS)  # the plan starts where this step's command acts
+        j = np.arange(1, HORIZON + 1)[:, None] * STEP_S + lead[None, :]  # (H, n): s after the observation
         rise, vel, _ = wave_ahead(omega, coef, j)
         _, _, acc_mid = wave_ahead(omega, coef, j - 0.5 * STEP_S)
-        gap, gap_rate = self._gap_ref(self._tau[r][None, :] - j[:, None], r)
+        gap, gap_rate = self._gap_ref(self._tau[r][None, :] - j, r)
         p_ref = pad_up[None, :] + rise + self.touchdown_m + gap
         v_ref = vel + gap_rate
+        gain = self.gain[r]
         x0 = self.model_state[:, r].copy()
         x0[POS], x0[VEL], x0[ACC] = z, vz, az
+        if lead.any():  # on to where this step's command acts, on the commands still in flight
+            x0 = self._advance(x0, r, gain, int(self._lead_q[r].max()), newest=1)
         resid = np.vstack(
             [
                 p_ref - (p.free_p @ x0 + p.forced_p @ acc_mid),
                 np.sqrt(p.w_v) * (v_ref - (p.free_v @ x0 + p.forced_v @ acc_mid)),
             ]
         )
-        gain = self.gain[r]
         lim = self.accel_limit_m_s2 * gain  # the vehicle's own acceleration at the command's limit
         delta = box_qp(p.hessian, p.stack.T @ resid, -lim - acc_mid, lim - acc_mid, p.gain @ resid)
         u = acc_mid + delta
-        at = np.clip(np.rint(self._tau[r] / STEP_S).astype(int), 1, HORIZON) - 1  # the trough's step
+        at = np.clip(np.rint((self._tau[r] - lead) / STEP_S).astype(int), 1, HORIZON) - 1  # the trough's step
         cols = np.arange(len(r))
         miss = np.abs((p.free_p @ x0 + p.forced_p @ u)[at, cols] - p_ref[at, cols])
         return -u[0] / gain, miss
 
     def _track(self, z, vz, az, out) -> None:
-        """Carry the inner-loop model one step on the vertical command returned (times the
-        fitted gain), and the open-loop model the gain is fitted on."""
+        """Carry the inner-loop model one step on the vertical commands acting on board
+        (times the fitted gain), and the open-loop model the gain is fitted on: the one
+        returned now, or over a loop delay those still in flight first."""
         x = self.model_state.copy()
         x[POS], x[VEL], x[ACC] = z, vz, az
         u = np.nan_to_num(-out[:, D])
+        self._sent[1:] = self._sent[:-1]
+        self._sent[0] = u
+        if self._lead_q.any():
+            every = np.arange(self.n)
+            self.model_state = self._advance(np.nan_to_num(x), every, self.gain, LEAD_SUBSTEPS, newest=0)
+            self._open = self._advance(self._open, every, np.ones(self.n), LEAD_SUBSTEPS, newest=0)
+            return
         self.model_state = self._model.ad @ np.nan_to_num(x) + self._model.bd[:, None] * (self.gain * u)[None, :]
         self._open = self._model.ad @ self._open + self._model.bd[:, None] * u[None, :]
 

@@ -1657,12 +1657,12 @@ class LawWithDock(PidRel):
         self.descent.reset(index)
 
 
-def test_the_deck_dock_flies_only_over_a_fast_loop():
-    """The dock plans through the inner loop's lag, not the link's: over a loop whose
-    TIMESYNC round trip is unknown or over ``dock_max_round_trip_s`` the companion hands
-    it over for good; over a fast one it is left to judge the deck. The calm descent is
-    not touched."""
-    for echo_s, docks in ((None, False), (0.2, False), (0.01, True)):
+def test_the_deck_dock_flies_only_over_a_fast_loop_told_its_delay():
+    """Over a loop whose TIMESYNC round trip is unknown or over ``dock_max_round_trip_s``
+    the companion hands the dock over for good; over a faster one it is left to judge the
+    deck, told the round trip as the loop's delay to plan through. The calm descent is not
+    touched."""
+    for echo_s, docks in ((None, False), (0.4, False), (0.12, True), (0.01, True)):
         law, logs, out = LawWithDock(1), [], Outbox()
         comp = Companion(CompanionConfig(guidance="pid-rel", approach_settle_s=0.5), law, out, log=logs.append)
         world = World(comp)
@@ -1675,6 +1675,8 @@ def test_the_deck_dock_flies_only_over_a_fast_loop():
         assert comp.supervisor.phase == Phase.LANDING
         dock, calm = law.descent.laws[1], law.descent.laws[0]
         assert dock.handed_over[0] == (not docks)
+        if docks:
+            assert dock.loop_delay_s[0] == pytest.approx(echo_s, abs=0.006)
         assert not calm.handed_over[0] or calm.flown_steps[0] > 0  # its own handovers only
         assert comp.dock is dock and any("deck dock off" in t for t in logs) == (not docks)
         assert comp.summary()["dock_s"] == 0.0  # it never flew: pid-rel's deck is not fed to its tracker

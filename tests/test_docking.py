@@ -353,3 +353,64 @@ def test_version_2_divides_its_plan_by_the_fitted_gain():
     scaled = fly(step)
     np.testing.assert_array_equal(scaled[:step], nominal[:step])
     assert scaled[step] == pytest.approx(nominal[step] / 0.8, rel=1e-6)
+
+
+@pytest.mark.parametrize("obs_age, late", [(5, 5), (0, 10), (10, 0), (12, 8), (3, 0), (0, 0)])
+def test_the_dock_carries_its_vehicle_through_the_loop_delay(obs_age, late):
+    """The loop's delay (``set_loop_delay``) split any way between the observation's age
+    and the command's lateness (in substeps of 0.01 s): the state the plan starts from is
+    the vehicle's where this step's command begins to act on board, and the tracked model
+    is the vehicle's at the next observation. The vehicle here is the dock's own model at
+    0.01 s, driven by the commands the dock returned, each late by ``late``."""
+    sub = 10  # substeps in a guidance step
+    fine = discretise(4, STEP_S / sub)
+    rng = np.random.default_rng(obs_age * 31 + late)
+    sent = rng.uniform(-3.0, 3.0, size=40)  # up, m/s^2: the command returned at step k
+    sent[:2] = 0.0  # before the first the dock returns (it has none in its history)
+    states = [np.zeros(fine.n_states)]
+    for i in range(sub * len(sent) + sub):  # the vehicle, substep i flying the newest arrived command
+        k = (i - late) // sub
+        u = sent[k] if 0 <= k < len(sent) else 0.0
+        states.append(fine.ad @ states[-1] + fine.bd * u)
+    dock = WaveDock(1)
+    dock.set_loop_delay(0, (obs_age + late) * STEP_S / sub)
+    assert dock.loop_delay_s[0] == pytest.approx((obs_age + late) * STEP_S / sub)
+    rows, one = np.array([0]), np.ones(1)
+    for k in range(2, len(sent) - 2):
+        seen = states[sub * k - obs_age]  # the vehicle as observed at step k
+        start = dock._advance(seen[:, None], rows, one, dock._lead_q.max(), newest=1)
+        np.testing.assert_allclose(start[:, 0], states[sub * k + late], atol=1e-9)
+        dock.model_state = seen[:, None].copy()
+        out = np.zeros((1, 3))
+        out[0, D] = -sent[k]  # down
+        dock._track(*(np.array([seen[i]]) for i in (0, 1, 2)), out)
+        np.testing.assert_allclose(dock.model_state[:, 0], states[sub * (k + 1) - obs_age], atol=1e-9)
+
+
+@pytest.mark.slow
+def test_told_the_loop_delay_the_dock_lands_a_slow_link_as_often_as_the_network_or_more():
+    """Offline as the SITL flies, 50 ms each way and 10 % of the commands lost, on the
+    first 100 validation episodes: the dock told the delay (as ``run_episodes`` does, from
+    the env's own) lands more often than the dock not told it, and at least as often as
+    the network with the calm descent alone (which untold it did not: 77.5 against 83 %
+    on 200)."""
+    from tools.offline_faults import SITL, cell_settings
+    from training.env import env_config
+
+    cfg = scenario_config("paper", env_config({**cell_settings("link:50,10"), **SITL}), "contact")
+
+    def fly(descent: str, told: bool = True) -> float:
+        policy = replace(load_policy(SHIPPED_POLICY), descent=descent)
+
+        def factory(n):
+            guidance = PpoGuidance(policy, n)
+            if not told:
+                guidance.descent.laws[1].set_loop_delay = lambda *_: None
+            return guidance
+
+        return summarise(run_episodes(factory, cfg, 100, seed=10000)[0])["success_rate"]
+
+    told, untold = fly("calm-fast-v1+wave-dock-v2"), fly("calm-fast-v1+wave-dock-v2", told=False)
+    network = fly("calm-fast-v1")
+    assert told > untold + 0.05
+    assert told >= network

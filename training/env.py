@@ -320,6 +320,7 @@ class LandingCore:
         self.acc_weights = np.zeros((hist, self.n))  # the vehicle acceleration's (accel_age_s)
         self.cmd_weights = np.zeros((hist, self.n))
         self.cmd_delay_steps = np.zeros(self.n)  # the command's transport delay, in guidance steps
+        self.obs_delay_s = np.zeros(self.n)  # the observation's age
         self.obs_weights[0] = self.acc_weights[0] = self.cmd_weights[0] = 1.0
         self.loss_p = np.zeros(self.n)
         self.gust_std = np.zeros(self.n)
@@ -396,7 +397,7 @@ class LandingCore:
         self._draw_step_noise(index)
         if n_link:
             link = draws[:, n_ship + 11 : n_ship + 11 + n_link]
-            obs_delay = _uniform(cfg.obs_delay_s, link[:, 0])
+            obs_delay = self.obs_delay_s[index] = _uniform(cfg.obs_delay_s, link[:, 0])
             self.obs_weights[:, index] = _delay_weights(obs_delay / cfg.dt_s)
             extra = _uniform(cfg.accel_age_s, link[:, 4]) if link.shape[1] > 4 else 0.0
             self.acc_weights[:, index] = _delay_weights((obs_delay + extra) / cfg.dt_s)
@@ -406,7 +407,7 @@ class LandingCore:
             self.gust_std[index] = _uniform(cfg.gust_m_s2, link[:, 3])
             self.cmd_hist[:, index] = 0.0
         else:
-            self.loss_p[index] = self.gust_std[index] = 0.0
+            self.loss_p[index] = self.gust_std[index] = self.obs_delay_s[index] = 0.0
         self.gust[index] = 0.0
         start = np.array([0.0, 0.0, -cfg.start_height_m])
         pos = pad.pos_ned_m + start + cfg.start_pos_spread_m * u[:, 0:3]
@@ -519,6 +520,11 @@ class LandingCore:
         back = np.ceil(self.cmd_delay_steps[None, :] - middles[:, None])  # steps back the newest arrived one was sent
         back = np.clip(back, 0, MAX_DELAY_STEPS).astype(np.intp)
         return self.cmd_hist[back, np.arange(self.n)[None, :]]
+
+    def loop_delay_s(self) -> np.ndarray:
+        """Per slot, the link's delay a guidance law sees: the observation's age plus the
+        command's lateness (what the companion's TIMESYNC round trip measures)."""
+        return self.obs_delay_s + self.cmd_delay_steps * self.cfg.dt_s
 
     def pad_seen(self) -> PadState:
         """The pad as the policy observes it (``pad_observation``)."""

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.guidance import GuidanceLaw, Kinematics, PpoGuidance, make_guidance
+from companion.guidance import GuidanceLaw, Kinematics, PpoGuidance, dock_of, make_guidance
 from companion.observation import accel_to_action
 from sitl.ship import RecordedShip
 from training.env import METRICS, OUTCOMES, EnvConfig, LandingCore, env_config
@@ -76,6 +76,9 @@ def run_episodes(
         uniforms = ((index + strata) / episodes)[:, None]
     core.reset_envs(index, ship_uniforms=uniforms)
     law.reset(index)
+    dock = dock_of(law.descent) if isinstance(law, PpoGuidance) and law.descent is not None else None
+    if dock is not None:  # the loop delay the companion measures (TIMESYNC): here the env's own
+        dock.set_loop_delay(index, core.loop_delay_s())
     infos: list[dict[str, Any] | None] = [None] * episodes
     active = np.ones(episodes, dtype=bool)
     traj: dict[str, list[np.ndarray]] = {"t_s": [], "height_m": [], "vel_d_m_s": []}

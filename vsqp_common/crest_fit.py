@@ -106,10 +106,12 @@ def fit_wave(samples_up_m: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndar
 
 
 def wave_ahead(omega: np.ndarray, coef: np.ndarray, ahead_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A :func:`fit_wave` wave ``ahead_s`` ``(G,)`` seconds after its newest sample, each
-    ``(G, n)``: its rise over that sample (m, up), its velocity and its acceleration. The
-    trend term (the walk's mean step over the window) is left out: a random walk has none."""
-    wt = omega[None, :] * np.asarray(ahead_s, dtype=float)[:, None]
+    """A :func:`fit_wave` wave ``ahead_s`` ``(G,)`` seconds after its newest sample (or
+    ``(G, n)``, a column per wave), each ``(G, n)``: its rise over that sample (m, up), its
+    velocity and its acceleration. The trend term (the walk's mean step over the window) is
+    left out: a random walk has none."""
+    ahead = np.asarray(ahead_s, dtype=float)
+    wt = omega[None, :] * (ahead[:, None] if ahead.ndim == 1 else ahead)
     c1, s1, c2, s2 = np.cos(wt), np.sin(wt), np.cos(2 * wt), np.sin(2 * wt)
     a1, b1, a2, b2 = coef[1:5]
     w = omega[None, :]
