@@ -410,16 +410,18 @@ class WaveDock(HandoverBook):
         returned now, or over a loop delay those still in flight first."""
         x = self.model_state.copy()
         x[POS], x[VEL], x[ACC] = z, vz, az
-        u = np.nan_to_num(-out[:, D])
         self._sent[1:] = self._sent[:-1]
-        self._sent[0] = u
+        self._sent[0] = np.nan_to_num(-out[:, D])
+        self.model_state = self._carry(np.nan_to_num(x), self.gain)
+        self._open = self._carry(self._open, np.ones(self.n))
+
+    def _carry(self, x: np.ndarray, scale: np.ndarray) -> np.ndarray:
+        """The model's states ``x`` ``(ns, n)`` one step on, under the commands acting on board
+        (``scale``: the vehicles' gains on them): over no loop delay the one just returned,
+        in one step of the model; over one, :meth:`_advance`'s substeps."""
         if self._lead_q.any():
-            every = np.arange(self.n)
-            self.model_state = self._advance(np.nan_to_num(x), every, self.gain, LEAD_SUBSTEPS, newest=0)
-            self._open = self._advance(self._open, every, np.ones(self.n), LEAD_SUBSTEPS, newest=0)
-            return
-        self.model_state = self._model.ad @ np.nan_to_num(x) + self._model.bd[:, None] * (self.gain * u)[None, :]
-        self._open = self._model.ad @ self._open + self._model.bd[:, None] * u[None, :]
+            return self._advance(x, np.arange(self.n), scale, LEAD_SUBSTEPS, newest=0)
+        return self._model.ad @ x + self._model.bd[:, None] * (scale * self._sent[0])[None, :]
 
     MIN_GAIN_DATA = 5.0  # (m/s^2)^2 of the model's acceleration before the fit is used
 

@@ -231,15 +231,18 @@ def test_the_chain_flies_its_laws_in_turn_and_a_hold_hands_each_over():
             make_descent(bad, 1)
 
 
-def _flown(descent: str, scenario: str, episodes: int) -> tuple[dict, np.ndarray]:
-    """Fly ``descent`` on the shipped network: the summary, and which episodes the dock
-    flew before their touchdown (a batch slot goes on flying after its episode ends)."""
+def _flown(descent: str, scenario: str, episodes: int, cfg=None, told: bool = True) -> tuple[dict, np.ndarray]:
+    """Fly ``descent`` on the shipped network (in ``cfg``, default the scenario's own): the
+    summary, and which episodes the dock flew before their touchdown (a batch slot goes on
+    flying after its episode ends). ``told=False``: the dock is not told the loop delay."""
     policy = replace(load_policy(SHIPPED_POLICY), descent=descent)
     flew = []  # which vehicles the dock flew at each step
 
     def factory(n):
         guidance = PpoGuidance(policy, n)
         dock = guidance.descent.laws[1] if isinstance(guidance.descent, DescentChain) else None
+        if dock is not None and not told:
+            dock.set_loop_delay = lambda *_: None
         step = guidance.accel
 
         def accel(k, dt_s):
@@ -250,7 +253,8 @@ def _flown(descent: str, scenario: str, episodes: int) -> tuple[dict, np.ndarray
         guidance.accel = accel
         return guidance
 
-    infos, traj = run_episodes(factory, scenario_config(scenario), episodes, seed=10000, record_trajectories=True)
+    cfg = scenario_config(scenario) if cfg is None else cfg
+    infos, traj = run_episodes(factory, cfg, episodes, seed=10000, record_trajectories=True)
     before_touchdown = np.isfinite(traj["height_m"][: len(flew)])  # the state each step was flown from
     docked = (np.array(flew) & before_touchdown).any(axis=0)
     return summarise(infos, guidance="ppo", scenario=scenario, seed=10000), docked
@@ -400,15 +404,7 @@ def test_told_the_loop_delay_the_dock_lands_a_slow_link_as_often_as_the_network_
     cfg = scenario_config("paper", env_config({**cell_settings("link:50,10"), **SITL}), "contact")
 
     def fly(descent: str, told: bool = True) -> float:
-        policy = replace(load_policy(SHIPPED_POLICY), descent=descent)
-
-        def factory(n):
-            guidance = PpoGuidance(policy, n)
-            if not told:
-                guidance.descent.laws[1].set_loop_delay = lambda *_: None
-            return guidance
-
-        return summarise(run_episodes(factory, cfg, 100, seed=10000)[0])["success_rate"]
+        return _flown(descent, "paper", 100, cfg, told)[0]["success_rate"]
 
     told, untold = fly("calm-fast-v1+wave-dock-v2"), fly("calm-fast-v1+wave-dock-v2", told=False)
     network = fly("calm-fast-v1")

@@ -76,7 +76,7 @@ def run_episodes(
         uniforms = ((index + strata) / episodes)[:, None]
     core.reset_envs(index, ship_uniforms=uniforms)
     law.reset(index)
-    dock = dock_of(law.descent) if isinstance(law, PpoGuidance) and law.descent is not None else None
+    dock = dock_of(law.descent) if isinstance(law, PpoGuidance) else None
     if dock is not None:  # the loop delay the companion measures (TIMESYNC): here the env's own
         dock.set_loop_delay(index, core.loop_delay_s())
     infos: list[dict[str, Any] | None] = [None] * episodes
