@@ -26,6 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink import mavutil
 
+from companion.docking import STEP_S as DOCK_STEP_S
 from companion.estimator import (
     GRAVITY_M_S2,
     ClockOffset,
@@ -83,6 +84,11 @@ class CompanionConfig:
     takeoff: bool = False
     approach_height_m: float = 10.0
     approach_settle_s: float = 2.0
+    dock_watch_s: float = 20.0
+    """For a deck dock that asks for the deck seen before the descent (``WaveDock.watch_s``),
+    the approach hover waits until the beacon's track holds this much of it (at most the
+    dock's ``watch_s``); 0: no wait, the dock gets what there is. Its gate can then pass
+    from the descent's start (docs/reliability.md, "The deck watched before the descent")."""
     handback_mode: str = "LOITER"
     engage: bool = False
     """Once the gates pass, ask the autopilot for the companion's mode (GUIDED; PX4:
@@ -132,6 +138,8 @@ class CompanionConfig:
             raise ValueError(f"latency_lead must be a fraction of the round trip in [0, 1], got {self.latency_lead}")
         if not 0.0 <= self.max_lead_s <= 1.0:
             raise ValueError(f"max_lead_s must be in [0, 1] s, got {self.max_lead_s}")
+        if not 0.0 <= self.dock_watch_s <= 60.0:
+            raise ValueError(f"dock_watch_s must be in [0, 60] s, got {self.dock_watch_s}")
         if not 0.0 <= self.dock_max_round_trip_s <= 1.0:
             raise ValueError(f"dock_max_round_trip_s must be in [0, 1] s, got {self.dock_max_round_trip_s}")
 
@@ -830,6 +838,23 @@ class Companion:
             return
         self.dock.set_loop_delay(slice(None), max(rtt - self.lead_s(), 0.0))
 
+    def _deck_watched(self, now: float) -> bool:
+        """Whether the beacon's track holds the deck a watching dock waits for (``dock_watch_s``)."""
+        if self.dock is None or self.dock.watch_s <= 0:
+            return True
+        return self.ship.track_span_s(now) >= min(self.cfg.dock_watch_s, self.dock.watch_s)
+
+    def _watched_deck(self, now: float) -> None:
+        """Give a deck dock that asks for it (``WaveDock.watch_s``) the deck the beacon's
+        track saw before the descent, at the dock's step: its gate can then pass from the
+        descent's start instead of 10-15 s into it."""
+        if self.dock is None or self.dock.watch_s <= 0:
+            return
+        seen = self.ship.deck_up_track(now, self.dock.watch_s, DOCK_STEP_S)
+        if len(seen):
+            self.dock.watch_deck(slice(None), seen)
+            self.log(f"deck dock: given {DOCK_STEP_S * (len(seen) - 1):.1f} s of deck seen before the descent")
+
     def predicted(self, k: Kinematics, now: float) -> Kinematics:
         """The state ``lead_s`` ahead (``latency_lead``), extrapolated as between messages."""
         lead = self.lead_s()
@@ -1028,10 +1053,11 @@ class Companion:
             self.approach_ok_since_s = None
         elif self.approach_ok_since_s is None:
             self.approach_ok_since_s = now
-        elif now - self.approach_ok_since_s >= self.cfg.approach_settle_s:
+        elif now - self.approach_ok_since_s >= self.cfg.approach_settle_s and self._deck_watched(now):
             self.supervisor.enter(Phase.LANDING, now)
             self.guidance_start_s = now
             self.law.reset(np.array([0]))
+            self._watched_deck(now)
             self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: landing with {self.law.name}")
 
     def _touchdown(self, now: float) -> None:

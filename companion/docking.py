@@ -38,7 +38,7 @@ What it does, per vehicle:
    back to the network until the next crest starts a new plan. The network always flies
    the horizontal.
 
-**Version 2** (``wave-dock-v2``, :class:`WaveDockV2`; shipped) adds five rules, each off
+**Version 2** (``wave-dock-v2``, :class:`WaveDockV2`) adds five rules, each off
 in :class:`WaveDock`'s defaults so ``wave-dock-v1`` flies as it did:
 
 - *A second forecast test.* The fit up to 4 s ago must also forecast the 4 s since within
@@ -63,6 +63,16 @@ in :class:`WaveDock`'s defaults so ``wave-dock-v1`` flies as it did:
   answering 20 % short of the model missed its plans otherwise: the fault matrix's gain
   -20 % cell landed 8 of the 13 it docked.
 
+**Version 3** (``wave-dock-v3``, :class:`WaveDockV3`; shipped) judges the deck from the
+descent's start. The dock keeps its own memory of the deck (:attr:`WaveDock.deck`, not the
+network's tracker, which starts at the descent as in training), and the companion gives it
+the 20 s of deck the beacon's track saw before the descent (:meth:`WaveDock.watch_deck`;
+its approach hover waits for them). The gate, which needs 10 s of deck and passed a median
+13.6 s into the descent, when the vehicle was low or down, then passes at once; so a plan
+starts only within ``max_start_gap_m`` (1.5 m) of the touchdown height: from 8 m, plans of
+3 s at most dove onto the deck. Without a watched deck (the gym's episodes start at 10 m
+with none) version 3 flies as version 2.
+
 The vehicle's inner-loop states beyond its measured position, velocity and acceleration
 come from the model run on the commands this law returned (:attr:`WaveDock.model_state`).
 
@@ -86,7 +96,7 @@ import numpy as np
 
 from companion.flight_law import HandoverBook
 from companion.observation import ACCEL_LIMIT_NED_M_S2
-from vsqp_common.crest_fit import CrestTracker, fit_wave, wave_ahead
+from vsqp_common.crest_fit import MEMORY_S, SCHEDULES, CrestTracker, fit_wave, wave_ahead
 from vsqp_common.inner_loop import ACC, POS, VEL, discretise
 
 D = 2
@@ -166,8 +176,8 @@ def _by_length(count: np.ndarray, least: int):
 
 @dataclass
 class WaveDock(HandoverBook):
-    """The dock for ``n`` vehicles (module docstring). Its deck is the owner's crest
-    tracker (``CrestTracker``, fed the pad each step, 0.1 s apart)."""
+    """The dock for ``n`` vehicles (module docstring). Its deck is its own memory
+    (:attr:`deck`, a ``CrestTracker`` fed the pad each step, 0.1 s apart)."""
 
     n: int
     predictable_m: float = 0.04
@@ -189,6 +199,9 @@ class WaveDock(HandoverBook):
     learn_gain: bool = False  # plan with the vehicle's response gain, fitted on the flight so far
     gain_memory_s: float = 5.0  # the fit's forgetting time
     gain_bounds: tuple[float, float] = (0.6, 1.5)
+    # wave-dock-v3's (WaveDockV3)
+    max_start_gap_m: float = np.inf  # a plan starts only this near the touchdown height...
+    watch_s: float = 0.0  # ...and the owner gives the deck seen this long before the descent (watch_deck)
     name: str = "wave-dock-v1"
 
     def __post_init__(self) -> None:
@@ -206,6 +219,7 @@ class WaveDock(HandoverBook):
         self._fine = discretise(MODEL_ORDER, STEP_S / LEAD_SUBSTEPS)
         self._sent = np.zeros((LEAD_HISTORY, self.n))  # the commands returned (up, m/s^2), newest first
         self._lead_q = np.zeros(self.n, dtype=int)  # the loop's delay, in substeps (set_loop_delay)
+        self.deck = CrestTracker(self.n, STEP_S, SCHEDULES["v3"])  # the deck's memory (only pushed, never fitted)
 
     def reset(self, index: np.ndarray | slice) -> None:
         self._reset_book(index)
@@ -215,6 +229,15 @@ class WaveDock(HandoverBook):
         self._open[:, index] = 0.0
         self._sxy[index] = self._sxx[index] = 0.0
         self._sent[:, index] = 0.0
+        self.deck.reset(index)
+
+    def watch_deck(self, index: np.ndarray | slice, up_m: np.ndarray) -> None:
+        """The deck the vehicles ``index`` saw before their descent: its up-positions
+        ``(L,)`` or ``(L, len(index))``, oldest first, ``STEP_S`` apart, the newest the last
+        before the descent's first step (at most ``MEMORY_S`` of them are kept). Call it after
+        :meth:`reset`: the gate then judges the deck from the descent's start."""
+        for up in np.asarray(up_m, float)[-int(round(MEMORY_S / STEP_S)) :]:
+            self.deck.push(np.broadcast_to(up, np.arange(self.n)[index].shape), index)
 
     def set_loop_delay(self, index: np.ndarray | slice, delay_s: np.ndarray | float) -> None:
         """The loop's delay for the vehicles ``index``: how old their state is when it
@@ -273,29 +296,33 @@ class WaveDock(HandoverBook):
             err[cols] = np.sqrt(np.mean((past[0][None] + rise - seen) ** 2, axis=0))
         return err
 
-    def command(self, k, accel: np.ndarray, tracker: CrestTracker) -> np.ndarray:
+    def command(self, k, accel: np.ndarray, tracker: CrestTracker | None = None) -> np.ndarray:
         """``accel`` with the vertical axis of the docking vehicles planned by this law. A
-        non-finite network command stays non-finite, for the companion to refuse."""
+        non-finite network command stays non-finite, for the companion to refuse. The deck
+        is judged on this law's own memory of it (:attr:`deck`, fed the pad each step and
+        what :meth:`watch_deck` gave), not on the network's ``tracker``, which starts at the
+        descent as in training."""
         z = -k.vehicle_pos_ned_m[:, D]
         vz = -k.vehicle_vel_ned_m_s[:, D]
         az = -k.vehicle_accel_ned_m_s2[:, D]
         pad_up = -k.pad_pos_ned_m[:, D]
+        self.deck.push(pad_up)
         if self.learn_gain:
             self._fit_gain(az)
         out = accel
         live = ~self._handed_over
         if live.any():
-            out = self._dock(z, vz, az, pad_up, accel, tracker, live)
+            out = self._dock(z, vz, az, pad_up, accel, live)
         self._flew = self._docking.copy()
         self._flown += self._flew
         self._track(z, vz, az, out)
         return out
 
-    def _dock(self, z, vz, az, pad_up, accel, tracker, live) -> np.ndarray:
-        buf, count = tracker.buf, np.minimum(tracker.count, len(tracker.buf))
+    def _dock(self, z, vz, az, pad_up, accel, live) -> np.ndarray:
+        buf, count = self.deck.buf, np.minimum(self.deck.count, len(self.deck.buf))
         ok = self.predictable(buf, count) & live
         if self.min_sigma_m > 0 and ok.any():
-            ok &= tracker.spread() >= self.min_sigma_m
+            ok &= self.deck.spread() >= self.min_sigma_m
         fit = ok | self._docking
         if not fit.any():
             return accel
@@ -305,7 +332,8 @@ class WaveDock(HandoverBook):
             omega[cols], coef[:, cols], _ = fit_wave(buf[:length, rows[cols]], STEP_S)
         gap = z[rows] - pad_up[rows] - self.touchdown_m
         start, t_trough = np.zeros(len(rows), dtype=bool), np.zeros(len(rows))
-        may = np.flatnonzero(ok[rows] & ~self._docking[rows] & (gap > self.min_gap_m))  # could start a plan
+        could = ok[rows] & ~self._docking[rows] & (gap > self.min_gap_m) & (gap < self.max_start_gap_m)
+        may = np.flatnonzero(could)  # could start a plan
         if len(may):
             start[may], t_trough[may] = self._touchdown_time(omega[may], coef[:, may], gap[may])
         new = rows[start]
@@ -457,3 +485,17 @@ class WaveDockV2(WaveDock):
     slow_accel_m_s2: float = 1.0
     learn_gain: bool = True
     name: str = "wave-dock-v2"
+
+
+@dataclass
+class WaveDockV3(WaveDockV2):
+    """``wave-dock-v3``: version 2 given the deck seen before the descent (``watch_s``, by
+    the companion from the beacon's track), so that its gate can pass from the descent's
+    start; a plan then starts only within ``max_start_gap_m`` of the touchdown height (from
+    higher, plans of 3 s at most dove onto the deck: docs/training_log.md, "The deck
+    watched before the descent"). Without a watched deck it flies as version 2: the gate
+    passes late, when the vehicle is low."""
+
+    max_start_gap_m: float = 1.5
+    watch_s: float = MEMORY_S
+    name: str = "wave-dock-v3"

@@ -596,6 +596,21 @@ class ShipEstimator:
         2 m over a fix in the trough had a 2 m heave rise into it). None before a fix."""
         return min(d for _, d in self._top) if self._top else None
 
+    def deck_up_track(self, now_s: float, span_s: float, step_s: float) -> np.ndarray:
+        """The pad's up-position every ``step_s`` up to ``now_s``, over the last ``span_s``
+        (at most DECK_TOP_KEEP_S, and not before the track's first fix), oldest first and
+        ``now_s`` last: linear between the track's fixes, the last one held after it. Empty
+        before a fix. What the vehicle saw of the deck before its descent (``WaveDock.watch_deck``)."""
+        if not self._top:
+            return np.empty(0)
+        t, d = np.array(self._top).T
+        steps = int(max(min(span_s, self.track_span_s(now_s)), 0.0) / step_s + 1e-9)
+        return -np.interp(now_s - step_s * np.arange(steps, -1, -1), t, d)
+
+    def track_span_s(self, now_s: float) -> float:
+        """How far back from ``now_s`` the track's kept fixes reach (at most DECK_TOP_KEEP_S; 0 before a fix)."""
+        return now_s - self._top[0][0] if self._top else 0.0
+
     HEAVE_KEEP_S = max(HEAVE_LAGS_S) + 1.0  # fixes kept for the heave history
 
     def heave_history(self, now_s: float, lags_s: Sequence[float] = HEAVE_LAGS_S) -> np.ndarray | None:

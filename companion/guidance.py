@@ -53,7 +53,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from companion.docking import WaveDock, WaveDockV2
+from companion.docking import WaveDock, WaveDockV2, WaveDockV3
 from companion.flight_law import HandoverBook
 from companion.observation import (
     ACCEL_LIMIT_NED_M_S2,
@@ -360,7 +360,12 @@ def dock_of(law) -> WaveDock | None:
     return next((x for x in laws if isinstance(x, WaveDock)), None)
 
 
-DESCENT_FACTORIES = {"calm-fast-v1": CalmDescent, "wave-dock-v1": WaveDock, "wave-dock-v2": WaveDockV2}
+DESCENT_FACTORIES = {
+    "calm-fast-v1": CalmDescent,
+    "wave-dock-v1": WaveDock,
+    "wave-dock-v2": WaveDockV2,
+    "wave-dock-v3": WaveDockV3,
+}
 
 
 def make_descent(name: str, n: int) -> CalmDescent | WaveDock | DescentChain | None:

@@ -161,10 +161,16 @@ flight). Names joined by ``+`` fly one after the other on each step's command.
                     own bounded solution misses by 0.3 m at the trough; a deck forecast to
                     accelerate under 1 m/s^2 docked at any phase; and the plan divided by
                     the vehicle's response gain, fitted on the commands sent
+``wave-dock-v3``    ``companion.docking.WaveDockV3``: version 2, given by the companion the 20 s
+                    of deck the beacon's track saw before the descent (its gate can pass from
+                    the start), a plan started only within 1.5 m of the touchdown height;
+                    without a watched deck (the gym's episodes) it flies as version 2
 ``calm-fast-v1+``   both: the calm descent, then the dock (the shipped file from 2026-12-18,
 ``wave-dock-v1``    tenth session, to the eleventh)
-``calm-fast-v1+``   the calm descent, then version 2 of the dock (the shipped file since
-``wave-dock-v2``    2026-12-18, eleventh session)
+``calm-fast-v1+``   the calm descent, then version 2 of the dock (the shipped file from
+``wave-dock-v2``    2026-12-18, eleventh session, to the twentieth)
+``calm-fast-v1+``   the calm descent, then version 3 of the dock (the shipped file since
+``wave-dock-v3``    2026-12-18, twentieth session)
 ==================  ===========================================================================
 
 Why ``pd-v1``: the policies trained on all three axes hold the vehicle 0.13-0.18 m off
@@ -363,6 +369,8 @@ DESCENT_LAWS = (
     "calm-fast-v1+wave-dock-v1",
     "wave-dock-v2",
     "calm-fast-v1+wave-dock-v2",
+    "wave-dock-v3",
+    "calm-fast-v1+wave-dock-v3",
 )
 
 

@@ -1646,11 +1646,13 @@ def test_a_hold_mid_descent_hands_the_descent_law_over_for_good():
 
 @dataclass
 class LawWithDock(PidRel):
-    """pid-rel with the shipped chain of descent laws beside it (a calm descent, a dock)."""
+    """pid-rel with a chain of descent laws beside it (a calm descent, a dock)."""
+
+    chain: str = "calm-fast-v1+wave-dock-v2"
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.descent = make_descent("calm-fast-v1+wave-dock-v2", 1)
+        self.descent = make_descent(self.chain, 1)
 
     def reset(self, index) -> None:
         super().reset(index)
@@ -1680,3 +1682,38 @@ def test_the_deck_dock_flies_only_over_a_fast_loop_told_its_delay():
         assert not calm.handed_over[0] or calm.flown_steps[0] > 0  # its own handovers only
         assert comp.dock is dock and any("deck dock off" in t for t in logs) == (not docks)
         assert comp.summary()["dock_s"] == 0.0  # it never flew: pid-rel's deck is not fed to its tracker
+
+
+def test_a_dock_that_asks_is_given_the_deck_seen_before_the_descent():
+    """``wave-dock-v3`` asks for 20 s of the deck seen before the descent (``watch_s``):
+    the approach hover waits until the beacon's track holds that much (``dock_watch_s``;
+    0: no wait), and at the landing's start the companion gives it the track, at the
+    dock's 0.1 s, the newest the pad then. ``wave-dock-v2`` asks for none: no wait, none given."""
+    cases = (
+        ("calm-fast-v1+wave-dock-v3", 20.0),
+        ("calm-fast-v1+wave-dock-v3", 0.0),
+        ("calm-fast-v1+wave-dock-v2", 20.0),
+    )
+    for chain, wait_s in cases:
+        wants = chain.endswith("v3")
+        law, logs, out = LawWithDock(1, chain=chain), [], Outbox()
+        cfg = CompanionConfig(guidance="pid-rel", approach_settle_s=0.5, dock_watch_s=wait_s)
+        comp = Companion(cfg, law, out, log=logs.append)
+        world = World(comp)
+        world.start()
+        heave = lambda t: 0.5 * np.sin(0.8 * t)  # noqa: E731  (up, m)
+        while comp.supervisor.phase != Phase.LANDING and world.t < 30.0:
+            world.pad = [np.array([0.0, 0.0, -heave(world.t)]), np.array([0.0, 0.0, -0.4 * np.cos(0.8 * world.t)])]
+            world.step()
+        assert comp.supervisor.phase == Phase.LANDING
+        dock = law.descent.laws[1]
+        waited = comp.guidance_start_s >= 20.0
+        assert waited == (wants and wait_s > 0)
+        if not wants:
+            assert dock.deck.count[0] == 0 and not any("seen before the descent" in t for t in logs)
+            continue
+        given = int(dock.deck.count[0])
+        assert given >= (200 if waited else 10) and any("seen before the descent" in t for t in logs)
+        start = comp.guidance_start_s
+        want = heave(start - 0.1 * np.arange(given))  # newest first, as the memory holds it
+        np.testing.assert_allclose(dock.deck.buf[:given, 0], want, atol=0.03)

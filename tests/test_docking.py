@@ -8,7 +8,7 @@ from functools import partial
 import numpy as np
 import pytest
 
-from companion.docking import HORIZON, STEP_S, WaveDock, WaveDockV2, box_qp, dock_planner
+from companion.docking import HORIZON, STEP_S, WaveDock, WaveDockV2, WaveDockV3, box_qp, dock_planner
 from companion.guidance import DescentChain, Kinematics, PpoGuidance, make_descent
 from companion.observation import DESCENT_LAWS, HEAVE_LAGS_S, accel_to_action
 from companion.policy import SHIPPED_POLICY, load_policy
@@ -410,3 +410,32 @@ def test_told_the_loop_delay_the_dock_lands_a_slow_link_as_often_as_the_network_
     network = fly("calm-fast-v1")
     assert told > untold + 0.05
     assert told >= network
+
+
+def test_version_3_judges_a_watched_deck_from_the_descents_start_and_starts_plans_only_low():
+    """Given 20 s of deck seen before the descent (``watch_deck``), v3's gate passes within
+    2 s of the start, where v2's memory starts empty. Held 8 m up it starts no plan,
+    held 1 m up it docks; without a watched deck it flies as v2 (the same commands)."""
+    deck = _paper_like(np.arange(600) * STEP_S, 0)
+    seen, flown = deck[:200], deck[200:260]
+
+    def gate_steps(dock) -> int:
+        tracker = CrestTracker(1, STEP_S, SCHEDULES["v3"])
+        for step, up in enumerate(flown):
+            dock.command(_kin(np.array([up + 8.0]), np.array([up])), np.zeros((1, 3)), tracker)
+            if dock._good[0] >= dock.sustain:
+                return step
+        return len(flown)
+
+    v3 = WaveDockV3(1)
+    v3.watch_deck(slice(None), seen)
+    assert v3.deck.count[0] == 200 and v3.deck.buf[0, 0] == seen[-1]
+    assert gate_steps(v3) <= 20 and not v3.flew.any()  # 8 m up: no plan started
+    assert gate_steps(WaveDockV2(1)) == len(flown)  # 6 s of memory: not judged yet
+    low = WaveDockV3(1)
+    low.watch_deck(slice(None), seen)
+    assert _held(low, flown, 1.0, follow=True)[1].any()
+    for over in (1.0, 0.4):
+        v2_flew, _ = _held(WaveDockV2(1), deck, over, follow=True)
+        v3_flew, _ = _held(WaveDockV3(1), deck, over, follow=True)
+        np.testing.assert_array_equal(v2_flew, v3_flew)

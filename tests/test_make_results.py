@@ -69,10 +69,12 @@ def test_a_success_rate_comes_with_its_wilson_interval():
 
 
 def test_the_policy_line_names_the_dock_and_its_rules():
-    from companion.docking import WaveDock, WaveDockV2
+    from companion.docking import WaveDock, WaveDockV2, WaveDockV3
     from tools.make_results import describe_law
 
     v1, v2 = describe_law(WaveDock(1)), describe_law(WaveDockV2(1))
     assert "`companion.docking.WaveDock`" in v1 and "2 s within 0.04 m" in v1 and "4 s" not in v1
     assert "`companion.docking.WaveDockV2`" in v2 and "2 s within 0.05 m rms and 4 s within 0.12 m" in v2
-    assert "at least 0.1 m" in v2 and "under 1 m/s^2" in v2
+    assert "at least 0.1 m" in v2 and "under 1 m/s^2" in v2 and "seen before" not in v2
+    v3 = describe_law(WaveDockV3(1))
+    assert "within 1.5 m of touchdown" in v3 and "the 20 s of deck seen before the descent" in v3

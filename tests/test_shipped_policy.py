@@ -17,6 +17,8 @@ calm-fast-v1+wave-dock-v1``, 2026-12-18) it lands 92 % of these 50 (mean v_dz 0.
 so the success guard is raised to 85 %. With version 2 of the dock (``descent:
 calm-fast-v1+wave-dock-v2``, 2026-12-18, eleventh session) it lands all 50 (mean v_dz
 0.29 m/s), and the success guard is the issue's own 95 %; the v_dz guard stays at 0.40.
+Version 3 (``calm-fast-v1+wave-dock-v3``, twentieth session) flies these episodes as
+version 2: they start at 10 m with no deck watched before the descent.
 """
 
 import pytest

@@ -193,6 +193,10 @@ def describe_law(law) -> str:
             text += f", its heave deviating at least {law.min_sigma_m:g} m"
         if law.slow_accel_m_s2 > 0:
             text += f" (at any phase where it accelerates under {law.slow_accel_m_s2:g} m/s^2)"
+        if math.isfinite(law.max_start_gap_m):
+            text += f", started within {law.max_start_gap_m:g} m of touchdown"
+        if law.watch_s > 0:
+            text += f"; over MAVLink it is given the {law.watch_s:g} s of deck seen before the descent"
         return text
     return (
         f"`companion.guidance.{type(law).__name__}`: a braking curve to {law.handover_m:g} m over a deck "
