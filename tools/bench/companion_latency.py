@@ -48,7 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     sink.bind(("127.0.0.1", 0))
     sink.setblocking(False)
     link = MavlinkLink(f"udpout:127.0.0.1:{sink.getsockname()[1]}")
-    comp = Companion(CompanionConfig(approach_settle_s=0.0), PpoGuidance(policy), link)
+    cfg = CompanionConfig(approach_settle_s=0.0)
+    WATCH_S = cfg.dock_watch_s + 1.0
+    comp = Companion(cfg, PpoGuidance(policy), link)
     enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     ship = mavlink.MAVLink(None, srcSystem=17, srcComponent=1)
     parser = mavlink.MAVLink(None)
@@ -58,9 +60,12 @@ def main(argv: list[str] | None = None) -> int:
         for m in parser.parse_buffer(msg.pack(encoder)) or []:
             comp.on_message(m, mono)
 
-    def world(t):
-        z = -10.0 + 0.5 * t if t < 15 else -2.5
-        return np.array([0.1, -0.1, z]), np.array([0.0, 0.0, 0.5 if t < 15 else 0.0])
+    def world(t):  # over the pad at 10 m while the deck is watched (CompanionConfig.dock_watch_s), then down
+        d = t - WATCH_S
+        if d < 0:
+            return np.array([0.1, -0.1, -10.0]), np.zeros(3)
+        z = -10.0 + 0.5 * d if d < 15 else -2.5
+        return np.array([0.1, -0.1, z]), np.array([0.0, 0.0, 0.5 if d < 15 else 0.0])
 
     base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     latencies, t = [], 0.0
@@ -69,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         enc,
         0.0,
     )
-    for k in range(args.steps + 50):
+    for k in range(args.steps + 50 + int(WATCH_S / 0.1)):
         t = 0.1 * k
         tb = int(t * 1000)
         pos, vel = world(t)
