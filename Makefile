@@ -25,7 +25,7 @@ runs/ship/usv.csv runs/ship/spotter.csv &: $(STAMP) tools/import_ship_data.py
 
 data: runs/ship/usv.csv
 
-# The main job: the SITL (airborne over the heaving pad, 20x real time) and the companion
+# The main job: the SITL (airborne over the heaving pad, 2x real time) and the companion
 # with the shipped policy over loopback; prints the landing summary and stops both.
 demo: $(STAMP)
 	$(PY) -m tools.demo

@@ -1,7 +1,7 @@
 """`make demo`: the SITL (airborne over the heaving pad, faster than real time) and the
 companion with the shipped policy, over loopback; prints the landing summary, stops both.
 
-    python -m tools.demo [--ship paper] [--speedup 20] [--guidance ppo] [--seed 0]
+    python -m tools.demo [--ship paper] [--speedup 2] [--guidance ppo] [--seed 0]
 """
 
 from __future__ import annotations
@@ -58,7 +58,10 @@ def start_sitl(port: int, *args: str, quiet: bool = False) -> subprocess.Popen:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--ship", default="paper")
-    p.add_argument("--speedup", type=float, default=20.0)
+    # 2x: at 20x the three processes' wall-clock delays on 2 cores count twenty times in
+    # vehicle time, and seeds 0 and 1 crashed there (1.1-1.7 m/s); at 2x seeds 0-4 landed
+    # (docs/reliability.md, "The demo's speed-up")
+    p.add_argument("--speedup", type=float, default=2.0)
     p.add_argument("--guidance", default="ppo")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=REPO / "runs" / "demo")
