@@ -59,6 +59,7 @@ of the gates: ArduPilot builds HIGHRES_IMU only for boards with more than 1 MB o
 (``AP_MAVLINK_MSG_HIGHRES_IMU_ENABLED``), SCALED_IMU everywhere (milli-g, body FRD)."""
 IMU_FALLBACK_AFTER_S = 4.0
 STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in (*STREAMS_HZ, IMU_FALLBACK)}
+DOWN = 2  # the NED down axis
 
 
 class Outbox(Protocol):
@@ -1033,20 +1034,31 @@ class Companion:
         self._finish("aborted", f"{reason}: stopped, disarm asked")
 
     def _approach_tick(self, now: float, k: Kinematics, rel: np.ndarray) -> None:
+        """Hold ``approach_height_m`` over the deck's mean level (``deck_level_d_m``),
+        horizontally over the pad: the hover does not ride the heave. Riding it through the
+        link's delay, it swung 3-4 m peak to peak over a 1.6 m heave under 10 % loss and 50
+        ms, never settled (an abort after 60 s) or began the descent climbing at 1.8 m/s,
+        where training starts within 0.5 m/s of still (docs/reliability.md, "The approach
+        over the deck's level")."""
+        level = self.ship.deck_level_d_m()
+        level = float(k.pad_pos_ned_m[0, DOWN]) if level is None else level
+        held = k.pad_pos_ned_m.copy()
+        held[:, DOWN] = level - self.cfg.approach_height_m
+        still = np.array([[1.0, 1.0, 0.0]])  # the pad's horizontal motion only
         target = Kinematics(
             k.vehicle_pos_ned_m,
             k.vehicle_vel_ned_m_s,
             k.vehicle_accel_ned_m_s2,
-            k.pad_pos_ned_m + np.array([[0.0, 0.0, -self.cfg.approach_height_m]]),
-            k.pad_vel_ned_m_s,
-            k.pad_accel_ned_m_s2,
+            held,
+            k.pad_vel_ned_m_s * still,
+            k.pad_accel_ned_m_s2 * still,
         )
         accel = self.hold_law.accel(target, 1.0 / self.cfg.rate_hz)[0]
         self._send(accel, now)
         rel_vel = (k.vehicle_vel_ned_m_s - k.pad_vel_ned_m_s)[0]
         settled = (
             math.hypot(rel[0], rel[1]) < 1.0
-            and abs(-rel[2] - self.cfg.approach_height_m) < 1.5
+            and abs(level - float(k.vehicle_pos_ned_m[0, DOWN]) - self.cfg.approach_height_m) < 1.5
             and np.linalg.norm(rel_vel[:2]) < 0.5
         )
         if not settled:

@@ -596,6 +596,12 @@ class ShipEstimator:
         2 m over a fix in the trough had a 2 m heave rise into it). None before a fix."""
         return min(d for _, d in self._top) if self._top else None
 
+    def deck_level_d_m(self) -> float | None:
+        """The deck's mean down position over the track's fixes of the last DECK_TOP_KEEP_S:
+        the level the approach hover holds its height over, without riding the heave. None
+        before a fix."""
+        return float(np.mean([d for _, d in self._top])) if self._top else None
+
     def deck_up_track(self, now_s: float, span_s: float, step_s: float) -> np.ndarray:
         """The pad's up-position every ``step_s`` up to ``now_s``, over the last ``span_s``
         (at most DECK_TOP_KEEP_S, and not before the track's first fix), oldest first and

@@ -1,6 +1,7 @@
 """The companion fed synthetic MAVLink messages and a fake clock: no sockets."""
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -1717,3 +1718,36 @@ def test_a_dock_that_asks_is_given_the_deck_seen_before_the_descent():
         start = comp.guidance_start_s
         want = heave(start - 0.1 * np.arange(given))  # newest first, as the memory holds it
         np.testing.assert_allclose(dock.deck.buf[:given, 0], want, atol=0.03)
+
+
+def test_the_approach_holds_its_height_over_the_decks_level_not_riding_the_heave():
+    """A deck heaving +-0.8 m at 1.9 rad/s (1.5 m/s, 2.9 m/s^2 at its peaks, the fast decks
+    the fault matrix's hard cell crashed on) and a vehicle (the SITL's inner-loop model)
+    flying the companion's setpoints 0.1 s late, as over a 50 ms link each way. The hover
+    holds 10 m over the deck's mean level: its height moves far less than the deck, it
+    settles, and the descent begins near still (training starts within 0.5 m/s). Riding
+    the heave (the hover before), it swung 3-4 m and began descents climbing at 1.8 m/s."""
+    from sitl.vehicle import VehicleBatch
+
+    out = Outbox()
+    comp = Companion(CompanionConfig(guidance="pid-rel", approach_settle_s=20.0), PidRel(1), out)
+    world = World(comp)
+    vehicle = VehicleBatch(1, 4, 0.05)
+    vehicle.set_state(np.array([0]), np.array([[0.0, 0.0, -10.0]]), np.zeros((1, 3)), np.zeros((1, 3)))
+    lag = 2  # steps of 0.05 s: the setpoints act 0.1 s late
+    world.start()
+    heights, acting = [], deque([np.zeros(3)] * lag)
+    while comp.supervisor.phase != Phase.LANDING and world.t < 40.0:
+        t = world.t
+        world.pad = [np.array([0.0, 0.0, -0.8 * np.sin(1.9 * t)]), np.array([0.0, 0.0, -1.52 * np.cos(1.9 * t)])]
+        world.veh = [vehicle.pos_ned_m[0].copy(), vehicle.vel_ned_m_s[0].copy(), vehicle.accel_ned_m_s2[0].copy()]
+        sent = len(out.setpoints)
+        world.step()
+        acting.append(out.setpoints[-1][1] if len(out.setpoints) > sent else acting[-1])
+        vehicle.step(acting.popleft()[None, :])
+        if t > 8.0:
+            heights.append(-vehicle.pos_ned_m[0, 2])
+    assert comp.supervisor.phase == Phase.LANDING, "the approach never settled"
+    assert np.ptp(heights) < 0.6, f"the hover rode the heave: {np.ptp(heights):.2f} m peak to peak"
+    assert abs(vehicle.vel_ned_m_s[0, 2]) < 0.3
+    assert abs(np.mean(heights) - 10.0) < 0.5

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.guidance import Kinematics, PidAbs, PidRel, guidance_policy, make_guidance
+from companion.guidance import Kinematics, PidAbs, PidRel, guidance_policy, make_descent, make_guidance
 from companion.policy import SHIPPED_POLICY, load_policy
 from tools import agreement
 from training import demo
@@ -201,8 +201,18 @@ def test_offline_faults_as_the_sitl_flies(capsys):
     assert outs[0].splitlines()[-1] != outs[1].splitlines()[-1]
 
 
-def test_evaluation_judges_the_touchdown_at_contact_unless_told_the_step_end(tmp_path):
+def eval_json(path, *extra) -> dict:
+    """``vsqp-eval`` of the shipped policy on 40 paper episodes (seed 3) with ``extra``: its JSON."""
     import json
+
+    from training import eval_cli
+
+    argv = ["--guidance", "ppo", "--scenario", "paper", "--episodes", "40", "--seed", "3", "--json", str(path)]
+    assert eval_cli.main([*argv, *extra]) == 0
+    return json.loads(path.read_text())
+
+
+def test_evaluation_judges_the_touchdown_at_contact_unless_told_the_step_end(tmp_path):
 
     from training import eval_cli
     from training.env import env_config
@@ -215,10 +225,7 @@ def test_evaluation_judges_the_touchdown_at_contact_unless_told_the_step_end(tmp
         scenario_config("paper", judge="halfway")
     means = {}
     for judge in ("contact", "step-end"):
-        js = tmp_path / f"{judge}.json"
-        argv = ["--guidance", "ppo", "--scenario", "paper", "--episodes", "40", "--seed", "3", "--json", str(js)]
-        assert eval_cli.main(argv + ["--judge", judge]) == 0
-        s = json.loads(js.read_text())
+        s = eval_json(tmp_path / f"{judge}.json", "--judge", judge)
         assert s["judge"] == judge
         means[judge] = s["v_rel_z"]["mean"]
     # the step's end finds the vehicle after it went on into the deck: it reads impacts soft
@@ -226,3 +233,48 @@ def test_evaluation_judges_the_touchdown_at_contact_unless_told_the_step_end(tmp
     with pytest.raises(SystemExit) as bad:
         eval_cli.main(["--guidance", "ppo", "--scenario", "paper", "--judge", "halfway"])
     assert bad.value.code == 2
+
+
+def test_a_watching_dock_is_given_the_deck_before_the_descent_as_old_as_the_observation():
+    """``watch_deck`` gives ``wave-dock-v3`` the pad's heave over the 20 s before the
+    descent at the dock's 0.1 s, the newest one step before the descent, each as old as
+    the slot's observations are (a link's delay); ``wave-dock-v2`` asks for none."""
+    from companion.guidance import dock_of
+    from training.env import LandingCore, env_config
+    from training.evaluate import watch_deck
+
+    cfg = scenario_config("paper", env_config({"obs_delay_s": (0.05, 0.05)}))
+    for chain, wants in (("calm-fast-v1+wave-dock-v3", 200), ("calm-fast-v1+wave-dock-v2", 0)):
+        law = make_guidance("ppo", 3)
+        law.descent = make_descent(chain, 3)
+        core = LandingCore(3, cfg, seeds=[7, 8, 9])
+        index = np.arange(3)
+        core.reset_envs(index)
+        dock = dock_of(law.descent)
+        dock.reset(index)
+        watch_deck(dock, core, index, 60.0)  # at most what the dock asks for
+        assert (dock.deck.count == wants).all()
+        if wants:
+            ago = 0.1 * np.arange(1, wants + 1) + 0.05  # newest first, as the memory holds it
+            np.testing.assert_allclose(dock.deck.buf[:wants], -core.ship.past_heave_m(ago, index), atol=1e-9)
+
+
+def test_vsqp_eval_watches_the_deck_before_the_descent_when_told(tmp_path, capsys):
+    """``--watch-s 20``: the shipped dock (v3) judges the deck from the descent's start and
+    lands these episodes sooner than without the watch; the JSON names the watch. A
+    negative or non-finite watch is one line on stderr, status 2, no JSON."""
+
+    from training import eval_cli
+
+    ttc = {}
+    for watch in ("0", "20"):
+        s = eval_json(tmp_path / f"w{watch}.json", "--watch-s", watch)
+        assert s.get("watch_s", 0.0) == float(watch)
+        ttc[watch] = s["ttc"]["mean"]
+    assert ttc["20"] < ttc["0"] - 1.0, ttc
+    capsys.readouterr()
+    for bad in ("-1", "nan", "61"):
+        js = tmp_path / "bad.json"
+        argv = ["--guidance", "ppo", "--scenario", "paper", "--episodes", "2", "--json", str(js), "--watch-s", bad]
+        assert eval_cli.main(argv) == 2
+        assert "--watch-s" in capsys.readouterr().err and not js.exists()

@@ -27,7 +27,10 @@ first (``docs/training_log.md``).
 
     python -m tools.offline_faults [--guidance ppo pid-rel] [--scenario paper]
            [--episodes 200] [--seed 0] [--cells "clean;link:50,10;link:100,0;gust:0.5"]
-           [--contact | --sitl] [--doc docs/training_log.md]
+           [--contact | --sitl] [--watch-s S] [--doc docs/training_log.md]
+
+``--watch-s 20`` flies a watching dock (``wave-dock-v3``) as the companion does, given
+the 20 s of deck before the descent (``vsqp-eval --watch-s``).
 
 With ``--doc`` the table goes into that markdown file between
 ``<!-- offline-faults:begin -->`` and ``<!-- offline-faults:end -->``.
@@ -36,6 +39,7 @@ With ``--doc`` the table goes into that markdown file between
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -44,7 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.guidance import make_guidance  # noqa: E402
 from training.env import env_config  # noqa: E402
-from training.evaluate import run_episodes, scenario_config, summarise  # noqa: E402
+from training.evaluate import MAX_WATCH_S, run_episodes, scenario_config, summarise  # noqa: E402
 from vsqp_common.files import write_table_between  # noqa: E402
 
 BEGIN, END = "<!-- offline-faults:begin -->", "<!-- offline-faults:end -->"
@@ -86,6 +90,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cells", default=DEFAULT_CELLS, help="cells separated by ';'")
     p.add_argument("--contact", action="store_true", help="end at contact within 60 s (the SITL's rule)")
     p.add_argument("--sitl", action="store_true", help="--contact, and the SITL's vehicle model and physics rate")
+    p.add_argument(
+        "--watch-s",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="the deck seen S s before the descent, given to a dock that asks (vsqp-eval's --watch-s)",
+    )
     p.add_argument("--doc", type=Path, help="write the table into this markdown file between the markers")
     args = p.parse_args(argv)
     cells = args.cells.split(";")
@@ -97,16 +108,19 @@ def main(argv: list[str] | None = None) -> int:
         ]
         for law in args.guidance:  # a missing or bad policy file: one line, before any episode
             make_guidance(law, 1)
+        if not (math.isfinite(args.watch_s) and 0.0 <= args.watch_s <= MAX_WATCH_S):
+            raise ValueError(f"--watch-s must be within 0-{MAX_WATCH_S:g} s, got {args.watch_s}")
     except ValueError as exc:  # (a PolicyFileError is one)
         print(f"offline_faults: {exc}", file=sys.stderr)
         return 2
     how = ", as the SITL" if args.sitl else ", to contact" if args.contact else ""
+    how += f", {args.watch_s:g} s of deck watched" if args.watch_s else ""
     print(f"{args.scenario}, {args.episodes} episodes, seed {args.seed}{how}")
     rows = ["| cell | guidance | success | mean v_rel_z | mean d_xy | mean ttc |", "|---|---|---:|---:|---:|---:|"]
     print("\n".join(rows), flush=True)
     for cell, cfg in zip(cells, configs, strict=True):
         for law in args.guidance:
-            s = summarise(run_episodes(law, cfg, args.episodes, args.seed)[0])
+            s = summarise(run_episodes(law, cfg, args.episodes, args.seed, watch_s=args.watch_s)[0])
             means = {k: s[k]["mean"] for k in ("v_rel_z", "d_xy", "ttc")}
             text = {k: "-" if v is None else f"{v:.{1 if k == 'ttc' else 3}f}" for k, v in means.items()}
             success = f"{100 * s['success_rate']:.1f} %"

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from companion.docking import STEP_S as DOCK_STEP_S
+from companion.docking import WaveDock
 from companion.guidance import GuidanceLaw, Kinematics, PpoGuidance, dock_of, make_guidance
 from companion.observation import accel_to_action
 from sitl.ship import RecordedShip
@@ -30,6 +32,7 @@ the first 100 Hz step at the landing height (DESIGN.md's "first instant"), where
 judges it too. Training keeps the config's own (1: the step's end, which reads impacts
 about 0.07 m/s soft) for speed."""
 JUDGES = ("contact", "step-end")
+MAX_WATCH_S = 60.0  # the longest deck watched before the descent (the companion's dock_watch_s bound)
 
 
 def scenario_config(scenario: str, base: EnvConfig | None = None, judge: str = "contact") -> EnvConfig:
@@ -56,12 +59,16 @@ def run_episodes(
     seed: int,
     record_trajectories: bool = False,
     observe: Callable[[LandingCore], Kinematics] | None = None,
+    watch_s: float = 0.0,
 ) -> tuple[list[dict[str, Any]], dict[str, np.ndarray] | None]:
     """Play ``episodes`` episodes with a guidance law; the end-of-episode infos in slot
     order and, optionally, the trajectories (time, height above pad, vehicle vertical
     velocity; NaN after each episode's end). ``observe`` replaces what the law is shown
     each step (default: the vehicle, and the pad as the policy observes it); the
-    sensitivity study ``tools/obs_sensitivity.py`` perturbs it."""
+    sensitivity study ``tools/obs_sensitivity.py`` perturbs it. ``watch_s``: the deck seen
+    this long before the descent, given to a policy's dock that asks for it
+    (:func:`watch_deck`), as the companion's approach hover gives it (``dock_watch_s``);
+    0, the default, as in training: nothing is seen before the first step."""
     observe = observe or _kinematics
     law = make_guidance(guidance, episodes) if isinstance(guidance, str) else guidance(episodes)
     if isinstance(law, PpoGuidance):  # the env keeps what the policy's layout needs (the deck's history)
@@ -79,6 +86,7 @@ def run_episodes(
     dock = dock_of(law.descent) if isinstance(law, PpoGuidance) else None
     if dock is not None:  # the loop delay the companion measures (TIMESYNC): here the env's own
         dock.set_loop_delay(index, core.loop_delay_s())
+        watch_deck(dock, core, index, watch_s)
     infos: list[dict[str, Any] | None] = [None] * episodes
     active = np.ones(episodes, dtype=bool)
     traj: dict[str, list[np.ndarray]] = {"t_s": [], "height_m": [], "vel_d_m_s": []}
@@ -97,6 +105,23 @@ def run_episodes(
             break
     trajectories = {k: np.array(v) for k, v in traj.items()} if record_trajectories else None
     return [info for info in infos if info is not None], trajectories
+
+
+def watch_deck(dock: WaveDock, core: LandingCore, index: np.ndarray, watch_s: float) -> None:
+    """Give ``dock`` the deck of the slots ``index`` over the ``watch_s`` before their
+    descent (at most the dock's own ``watch_s``; nothing if either is 0): the pad's heave
+    at the dock's step, the newest one step before the descent (as
+    old as each slot's observations are), as the companion gives the beacon's track at
+    the landing's start (``Companion._watched_deck``)."""
+    span = min(watch_s, dock.watch_s)
+    count = int(round(span / DOCK_STEP_S))
+    if count <= 0:
+        return
+    steps = DOCK_STEP_S * np.arange(count, 0, -1)  # oldest first
+    age = core.obs_delay_s[index]
+    for delay in np.unique(age):
+        rows = index[age == delay]
+        dock.watch_deck(rows, -core.ship.past_heave_m(steps + delay, rows))
 
 
 def _kinematics(core: LandingCore) -> Kinematics:
