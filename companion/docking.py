@@ -63,7 +63,7 @@ in :class:`WaveDock`'s defaults so ``wave-dock-v1`` flies as it did:
   answering 20 % short of the model missed its plans otherwise: the fault matrix's gain
   -20 % cell landed 8 of the 13 it docked.
 
-**Version 3** (``wave-dock-v3``, :class:`WaveDockV3`; shipped) judges the deck from the
+**Version 3** (``wave-dock-v3``, :class:`WaveDockV3`) judges the deck from the
 descent's start. The dock keeps its own memory of the deck (:attr:`WaveDock.deck`, not the
 network's tracker, which starts at the descent as in training), and the companion gives it
 the 20 s of deck the beacon's track saw before the descent (:meth:`WaveDock.watch_deck`;
@@ -72,6 +72,14 @@ its approach hover waits for them). The gate, which needs 10 s of deck and passe
 starts only within ``max_start_gap_m`` (1.5 m) of the touchdown height: from 8 m, plans of
 3 s at most dove onto the deck. Without a watched deck (the gym's episodes start at 10 m
 with none) version 3 flies as version 2.
+
+**Version 4** (``wave-dock-v4``, :class:`WaveDockV4`; shipped) may start a plan while the
+deck still rises, for the trough after its crest (within ``trough_s`` too). Versions 1-3
+start only past a crest, and on a deck falling from it faster than the vehicle can follow
+(2-3 m/s^2 at its peaks, the command's limit 2.5) that plan missed its trough by 0.6-1.2 m
+and was not started: the network landed those decks 85 % offline and crashed the fault
+matrix's hard cell on them. Started before the crest, the vehicle is already descending
+when the deck turns.
 
 The vehicle's inner-loop states beyond its measured position, velocity and acceleration
 come from the model run on the commands this law returned (:attr:`WaveDock.model_state`).
@@ -202,6 +210,8 @@ class WaveDock(HandoverBook):
     # wave-dock-v3's (WaveDockV3)
     max_start_gap_m: float = np.inf  # a plan starts only this near the touchdown height...
     watch_s: float = 0.0  # ...and the owner gives the deck seen this long before the descent (watch_deck)
+    # wave-dock-v4's (WaveDockV4)
+    start_rising: bool = False  # a plan may start while the deck still rises, for the trough after its crest
     name: str = "wave-dock-v1"
 
     def __post_init__(self) -> None:
@@ -360,14 +370,17 @@ class WaveDock(HandoverBook):
 
     def _touchdown_time(self, omega: np.ndarray, coef: np.ndarray, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """For decks that could start a plan (their fits, the gap over the touchdown height):
-        which can start one now, and the planned touchdown (s ahead). The next trough, just
-        past a crest with it ``trough_s`` ahead; on a slow deck, ``gap / slow_close_m_s``."""
+        which can start one now, and the planned touchdown (s ahead). The next trough, when
+        it is ``trough_s`` ahead and the deck falls now (past its crest; with
+        ``start_rising`` also while it still rises, the trough after its crest); on a slow
+        deck, ``gap / slow_close_m_s``."""
         grid = 0.05 * np.arange(65)  # the forecast's 3.2 s, for the next trough
         _, vel_g, acc_g = wave_ahead(omega, coef, grid)
         turn = (vel_g[:-1] < 0) & (vel_g[1:] >= 0)  # up-velocity from falling to rising
         t_trough = grid[np.argmax(turn, axis=0)]
         lo, hi = self.trough_s
-        at_trough = turn.any(axis=0) & (vel_g[0] < 0) & (t_trough > lo) & (t_trough < hi)
+        phase_ok = (vel_g[0] < 0) | self.start_rising  # past the crest (v1-v3), or at any phase (v4)
+        at_trough = turn.any(axis=0) & phase_ok & (t_trough > lo) & (t_trough < hi)
         slow = np.abs(acc_g).max(axis=0) < self.slow_accel_m_s2
         t_slow = np.clip(gap / self.slow_close_m_s, lo + STEP_S, hi - STEP_S)
         return at_trough | slow, np.where(at_trough | ~slow, t_trough, t_slow)
@@ -499,3 +512,16 @@ class WaveDockV3(WaveDockV2):
     max_start_gap_m: float = 1.5
     watch_s: float = MEMORY_S
     name: str = "wave-dock-v3"
+
+
+@dataclass
+class WaveDockV4(WaveDockV3):
+    """``wave-dock-v4``: version 3 whose plan may start while the deck still rises, for the
+    trough after its crest (``start_rising``). On a deck that falls from its crest faster
+    than the vehicle can follow (peaks of 2-3 m/s^2 against the 2.5 m/s^2 command limit),
+    a plan started past the crest misses its trough and is not flown; started before the
+    crest, the vehicle is already coming down when the deck turns (docs/training_log.md,
+    "Plans started before the crest")."""
+
+    start_rising: bool = True
+    name: str = "wave-dock-v4"

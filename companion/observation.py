@@ -165,12 +165,16 @@ flight). Names joined by ``+`` fly one after the other on each step's command.
                     of deck the beacon's track saw before the descent (its gate can pass from
                     the start), a plan started only within 1.5 m of the touchdown height;
                     without a watched deck (the gym's episodes) it flies as version 2
+``wave-dock-v4``    ``companion.docking.WaveDockV4``: version 3 whose plan may start while the
+                    deck still rises, for the trough after its crest
 ``calm-fast-v1+``   both: the calm descent, then the dock (the shipped file from 2026-12-18,
 ``wave-dock-v1``    tenth session, to the eleventh)
 ``calm-fast-v1+``   the calm descent, then version 2 of the dock (the shipped file from
 ``wave-dock-v2``    2026-12-18, eleventh session, to the twentieth)
-``calm-fast-v1+``   the calm descent, then version 3 of the dock (the shipped file since
-``wave-dock-v3``    2026-12-18, twentieth session)
+``calm-fast-v1+``   the calm descent, then version 3 of the dock (the shipped file from
+``wave-dock-v3``    2026-12-18, twentieth session, to the twenty-first)
+``calm-fast-v1+``   the calm descent, then version 4 of the dock (the shipped file since
+``wave-dock-v4``    2026-12-18, twenty-first session)
 ==================  ===========================================================================
 
 Why ``pd-v1``: the policies trained on all three axes hold the vehicle 0.13-0.18 m off
@@ -371,6 +375,8 @@ DESCENT_LAWS = (
     "calm-fast-v1+wave-dock-v2",
     "wave-dock-v3",
     "calm-fast-v1+wave-dock-v3",
+    "wave-dock-v4",
+    "calm-fast-v1+wave-dock-v4",
 )
 
 

@@ -8,7 +8,7 @@ from functools import partial
 import numpy as np
 import pytest
 
-from companion.docking import HORIZON, STEP_S, WaveDock, WaveDockV2, WaveDockV3, box_qp, dock_planner
+from companion.docking import HORIZON, STEP_S, WaveDock, WaveDockV2, WaveDockV3, WaveDockV4, box_qp, dock_planner
 from companion.guidance import DescentChain, Kinematics, PpoGuidance, make_descent
 from companion.observation import DESCENT_LAWS, HEAVE_LAGS_S, accel_to_action
 from companion.policy import SHIPPED_POLICY, load_policy
@@ -439,3 +439,49 @@ def test_version_3_judges_a_watched_deck_from_the_descents_start_and_starts_plan
         v2_flew, _ = _held(WaveDockV2(1), deck, over, follow=True)
         v3_flew, _ = _held(WaveDockV3(1), deck, over, follow=True)
         np.testing.assert_array_equal(v2_flew, v3_flew)
+
+
+def test_version_4_starts_its_plan_before_the_crest_of_a_deck_too_fast_to_follow_from_it():
+    """A deck heaving 0.85 m at 1.9 rad/s falls from its crest at 3.1 m/s^2, faster than
+    the vehicle's 2.5 m/s^2 command limit. Past the crest, v3's plan misses its trough and
+    is never started; v4 starts one while the deck still rises, for the trough after the
+    crest. On the paper-like deck v4 starts its first plan no later than v3."""
+    t = np.arange(400) * STEP_S
+    fast = 0.85 * np.sin(1.9 * t)
+    rise = np.r_[np.diff(fast), 0.0] > 0
+
+    def starts(dock, deck):
+        dock.watch_deck(slice(None), deck[:200])
+        return _held(dock, deck[200:], 0.8, follow=True)[1]
+
+    assert not starts(WaveDockV3(1), fast).any()
+    v4 = starts(WaveDockV4(1), fast)
+    assert v4.any() and rise[200:][v4].all()
+    paper = _paper_like(t, 0)
+    v3_starts, v4_starts = starts(WaveDockV3(1), paper), starts(WaveDockV4(1), paper)
+    assert v3_starts.any() and v4_starts.any() and np.argmax(v4_starts) <= np.argmax(v3_starts)
+
+
+@pytest.mark.slow
+def test_watched_version_4_lands_the_fast_decks_version_3_crashed_on():
+    """Offline as the SITL flies, 50 ms each way and 10 % of the commands lost, 20 s of deck
+    watched, the first 150 validation episodes: on the decks whose heave peaks over 2 m/s^2
+    v4 lands more than v3 (300 episodes: 100 against 85 %), and it lands as many in all."""
+    from tools.offline_faults import SITL, cell_settings
+    from training.env import env_config
+
+    cfg = scenario_config("paper", env_config({**cell_settings("link:50,10"), **SITL}), "contact")
+    n = 150
+    landed, fast = {}, np.zeros(n, bool)
+    for version in ("v3", "v4"):
+        policy = replace(load_policy(SHIPPED_POLICY), descent=f"calm-fast-v1+wave-dock-{version}")
+
+        def watch(core):
+            fast[:] |= np.abs(core.pad.acc_ned_m_s2[:, D]) > 2.0
+            return core.seen()
+
+        infos, _ = run_episodes(lambda k, p=policy: PpoGuidance(p, k), cfg, n, 10000, observe=watch, watch_s=20.0)
+        landed[version] = np.array([i["outcome"] == "landed" for i in infos])
+    assert fast.sum() >= 5
+    assert landed["v4"][fast].sum() > landed["v3"][fast].sum()
+    assert landed["v4"].sum() >= landed["v3"].sum()

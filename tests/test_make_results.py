@@ -69,7 +69,7 @@ def test_a_success_rate_comes_with_its_wilson_interval():
 
 
 def test_the_policy_line_names_the_dock_and_its_rules():
-    from companion.docking import WaveDock, WaveDockV2, WaveDockV3
+    from companion.docking import WaveDock, WaveDockV2, WaveDockV3, WaveDockV4
     from tools.make_results import describe_law
 
     v1, v2 = describe_law(WaveDock(1)), describe_law(WaveDockV2(1))
@@ -78,3 +78,4 @@ def test_the_policy_line_names_the_dock_and_its_rules():
     assert "at least 0.1 m" in v2 and "under 1 m/s^2" in v2 and "seen before" not in v2
     v3 = describe_law(WaveDockV3(1))
     assert "within 1.5 m of touchdown" in v3 and "the 20 s of deck seen before the descent" in v3
+    assert "still rises" not in v3 and "still rises" in describe_law(WaveDockV4(1))

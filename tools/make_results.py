@@ -195,6 +195,8 @@ def describe_law(law) -> str:
             text += f" (at any phase where it accelerates under {law.slow_accel_m_s2:g} m/s^2)"
         if math.isfinite(law.max_start_gap_m):
             text += f", started within {law.max_start_gap_m:g} m of touchdown"
+        if law.start_rising:
+            text += " (also while the deck still rises, for the trough after its crest)"
         if law.watch_s > 0:
             text += f"; over MAVLink it is given the {law.watch_s:g} s of deck seen before the descent"
         return text
