@@ -66,6 +66,11 @@ def test_a_success_rate_comes_with_its_wilson_interval():
     assert "| ppo | 98.5 % | 95.7-99.5 % | landed 197, crashed 3 |" in table({"ppo": summary(197, 200)})
     rows = target_table({"paper": {"ppo": summary(197, 200), "pid-rel": summary(150, 200)}})
     assert "| `paper` | success >= 99 % | 98.5 % (95.7-99.5 %) | **missed** |" in rows
+    from tools.make_results import WATCHED
+
+    both = target_table({"paper": {"ppo": summary(197, 200), WATCHED: summary(199, 200), "pid-rel": summary(100, 200)}})
+    assert f"| `paper` | {WATCHED}: success >= 99 % | 99.5 % (97.2-99.9 %) | met |" in both
+    assert "| `paper` | success >= 99 % | 98.5 % (95.7-99.5 %) | **missed** |" in both
 
 
 def test_the_policy_line_names_the_dock_and_its_rules():

@@ -27,6 +27,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from companion.app import CompanionConfig
 from companion.docking import WaveDock
 from companion.guidance import PidAbs, PidRel, make_descent
 from companion.policy import load_policy
@@ -35,6 +36,8 @@ from training.evaluate import JUDGES
 from vsqp_common.files import write_json_atomic
 
 GUIDANCE = ("ppo", "pid-rel", "pid-abs")
+WATCH_S = CompanionConfig.dock_watch_s  # the deck the companion's approach hover watches before the descent
+WATCHED = f"ppo watched {WATCH_S:g} s"  # the shipped file as the companion flies it (vsqp-eval --watch-s)
 METRIC_ROWS = (("v_dz", "v_dz (m/s)"), ("v_rel_z", "v_rel_z (m/s)"), ("d_xy", "d_xy (m)"), ("ttc", "ttc (s)"))
 
 
@@ -81,18 +84,22 @@ def target_table(all_summaries: dict[str, dict], stages: list[dict] | None = Non
         rows.append(f"| `{scenario}` | {what} | {value} | {'met' if ok else '**missed**'} |")
 
     for scenario, s in all_summaries.items():
-        ppo, pid = s["ppo"], s["pid-rel"]
-        rate = f"{100 * ppo['success_rate']:.1f} % ({success_interval(ppo)})"
-        if scenario.startswith("seastate"):
-            row(scenario, "success >= 95 %", rate, ppo["success_rate"] >= 0.95)
-            ratio = (pid["v_rel_z"]["mean"] or 0) / (ppo["v_rel_z"]["mean"] or float("inf"))
-            row(scenario, "mean v_rel_z 3x lower than pid-rel", f"{ratio:.2f}x", ratio >= 3.0)
-            continue
-        row(scenario, "success >= 99 %", rate, ppo["success_rate"] >= 0.99)
-        row(scenario, "mean v_dz <= 0.05 m/s", fmt(ppo["v_dz"]["mean"]), (ppo["v_dz"]["mean"] or 9) <= 0.05)
-        row(scenario, "max v_dz <= 0.15 m/s", fmt(ppo["v_dz"]["max"]), (ppo["v_dz"]["max"] or 9) <= 0.15)
-        row(scenario, "mean d_xy <= 0.05 m", fmt(ppo["d_xy"]["mean"]), (ppo["d_xy"]["mean"] or 9) <= 0.05)
-        row(scenario, "mean ttc <= 15 s", fmt(ppo["ttc"]["mean"]), (ppo["ttc"]["mean"] or 99) <= 15)
+        for label, prefix in (("ppo", ""), (WATCHED, f"{WATCHED}: ")):
+            if label not in s:
+                continue
+            ppo, pid = s[label], s["pid-rel"]
+            rate = f"{100 * ppo['success_rate']:.1f} % ({success_interval(ppo)})"
+            if scenario.startswith("seastate"):
+                row(scenario, f"{prefix}success >= 95 %", rate, ppo["success_rate"] >= 0.95)
+                ratio = (pid["v_rel_z"]["mean"] or 0) / (ppo["v_rel_z"]["mean"] or float("inf"))
+                row(scenario, f"{prefix}mean v_rel_z 3x lower than pid-rel", f"{ratio:.2f}x", ratio >= 3.0)
+                continue
+            row(scenario, f"{prefix}success >= 99 %", rate, ppo["success_rate"] >= 0.99)
+            mean_v, max_v = ppo["v_dz"]["mean"], ppo["v_dz"]["max"]
+            row(scenario, f"{prefix}mean v_dz <= 0.05 m/s", fmt(mean_v), (mean_v or 9) <= 0.05)
+            row(scenario, f"{prefix}max v_dz <= 0.15 m/s", fmt(max_v), (max_v or 9) <= 0.15)
+            row(scenario, f"{prefix}mean d_xy <= 0.05 m", fmt(ppo["d_xy"]["mean"]), (ppo["d_xy"]["mean"] or 9) <= 0.05)
+            row(scenario, f"{prefix}mean ttc <= 15 s", fmt(ppo["ttc"]["mean"]), (ppo["ttc"]["mean"] or 99) <= 15)
     if stages:
         wall = sum(r["wall_s"] for r in stages)
         what = (
@@ -259,6 +266,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     lines += [
         "",
+        f"The rows `{WATCHED}` fly the shipped file as the companion flies it: its approach hover watches "
+        f"the deck {WATCH_S:g} s before the descent and gives it to the dock (`dock_watch_s`; "
+        f"`vsqp-eval --watch-s {WATCH_S:g}`). The gym's episodes, as in training, start with nothing watched; "
+        "the issue's targets are judged on those (`ppo`), and on the watched rows beside them.",
+    ]
+    lines += [
+        "",
         "The baselines' gains (`companion/guidance.py`), chosen by `python -m tools.tune_baselines` on the "
         "training ship distribution only, judged as here:",
         "",
@@ -268,16 +282,17 @@ def main(argv: list[str] | None = None) -> int:
     for scenario, title in scenarios:
         tag = scenario.replace("csv:", "").replace("/", "_").replace(":", "_").replace(".csv", "")
         summaries = {}
-        for g in GUIDANCE:
-            guidance = f"ppo:{args.policy}" if g == "ppo" else g
+        for g in (*GUIDANCE, WATCHED):
+            guidance = f"ppo:{args.policy}" if g in ("ppo", WATCHED) else g
             s = eval_run(
                 guidance,
                 scenario,
                 args.episodes,
                 args.seed,
-                fig_dir / f"{tag}_{g}.json",
+                fig_dir / f"{tag}_{g.replace(' ', '_')}.json",
                 plots=fig_dir / f"{tag}_{g}" if g in ("ppo", "pid-rel") else None,
                 judge=args.judge,
+                watch_s=WATCH_S if g == WATCHED else 0.0,
             )
             summaries[g] = s
             print(
