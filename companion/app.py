@@ -26,6 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink import mavutil
 
+from companion.docking import MAX_WATCH_S
 from companion.docking import STEP_S as DOCK_STEP_S
 from companion.estimator import (
     GRAVITY_M_S2,
@@ -39,7 +40,7 @@ from companion.estimator import (
 )
 from companion.flavour import ARDUPILOT, COPTER_MODES, COPTER_TYPES, Flavour, flavour_of
 from companion.guidance import GuidanceLaw, HoverHold, Kinematics, dock_of
-from companion.observation import ACCEL_LIMIT_NED_M_S2
+from companion.observation import ACCEL_LIMIT_NED_M_S2, D
 from companion.supervisor import Limits, Phase, Supervisor, Verdict
 from vsqp_common.trace import STATE_FIELDS
 
@@ -59,7 +60,6 @@ of the gates: ArduPilot builds HIGHRES_IMU only for boards with more than 1 MB o
 (``AP_MAVLINK_MSG_HIGHRES_IMU_ENABLED``), SCALED_IMU everywhere (milli-g, body FRD)."""
 IMU_FALLBACK_AFTER_S = 4.0
 STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in (*STREAMS_HZ, IMU_FALLBACK)}
-DOWN = 2  # the NED down axis
 
 
 class Outbox(Protocol):
@@ -139,8 +139,8 @@ class CompanionConfig:
             raise ValueError(f"latency_lead must be a fraction of the round trip in [0, 1], got {self.latency_lead}")
         if not 0.0 <= self.max_lead_s <= 1.0:
             raise ValueError(f"max_lead_s must be in [0, 1] s, got {self.max_lead_s}")
-        if not 0.0 <= self.dock_watch_s <= 60.0:
-            raise ValueError(f"dock_watch_s must be in [0, 60] s, got {self.dock_watch_s}")
+        if not 0.0 <= self.dock_watch_s <= MAX_WATCH_S:
+            raise ValueError(f"dock_watch_s must be in [0, {MAX_WATCH_S:g}] s, got {self.dock_watch_s}")
         if not 0.0 <= self.dock_max_round_trip_s <= 1.0:
             raise ValueError(f"dock_max_round_trip_s must be in [0, 1] s, got {self.dock_max_round_trip_s}")
 
@@ -1041,9 +1041,9 @@ class Companion:
         where training starts within 0.5 m/s of still (docs/reliability.md, "The approach
         over the deck's level")."""
         level = self.ship.deck_level_d_m()
-        level = float(k.pad_pos_ned_m[0, DOWN]) if level is None else level
+        level = float(k.pad_pos_ned_m[0, D]) if level is None else level
         held = k.pad_pos_ned_m.copy()
-        held[:, DOWN] = level - self.cfg.approach_height_m
+        held[:, D] = level - self.cfg.approach_height_m
         still = np.array([[1.0, 1.0, 0.0]])  # the pad's horizontal motion only
         target = Kinematics(
             k.vehicle_pos_ned_m,
@@ -1058,7 +1058,7 @@ class Companion:
         rel_vel = (k.vehicle_vel_ned_m_s - k.pad_vel_ned_m_s)[0]
         settled = (
             math.hypot(rel[0], rel[1]) < 1.0
-            and abs(level - float(k.vehicle_pos_ned_m[0, DOWN]) - self.cfg.approach_height_m) < 1.5
+            and abs(level - float(k.vehicle_pos_ned_m[0, D]) - self.cfg.approach_height_m) < 1.5
             and np.linalg.norm(rel_vel[:2]) < 0.5
         )
         if not settled:

@@ -114,6 +114,7 @@ MODEL_ORDER = 4  # the inner-loop model the plan predicts with (the env's)
 MIN_FIT = 60  # positions a fit needs (6 s at 0.1 s)
 LEAD_SUBSTEPS = 10  # the loop's delay is flown in steps of STEP_S / this
 MAX_LEAD_S = 0.3  # the longest loop delay planned through
+MAX_WATCH_S = 60.0  # the longest deck an owner may watch before the descent (the companion's dock_watch_s)
 LEAD_HISTORY = 1 + int(np.ceil(MAX_LEAD_S / STEP_S))  # commands kept: those a delay that long leaves in flight
 
 

@@ -29,7 +29,7 @@ first (``docs/training_log.md``).
            [--episodes 200] [--seed 0] [--cells "clean;link:50,10;link:100,0;gust:0.5"]
            [--contact | --sitl] [--watch-s S] [--doc docs/training_log.md]
 
-``--watch-s 20`` flies a watching dock (``wave-dock-v3``) as the companion does, given
+``--watch-s 20`` flies a watching dock (``wave-dock-v3``, the shipped ``-v4``) as the companion does, given
 the 20 s of deck before the descent (``vsqp-eval --watch-s``).
 
 With ``--doc`` the table goes into that markdown file between
@@ -39,7 +39,6 @@ With ``--doc`` the table goes into that markdown file between
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -48,7 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.guidance import make_guidance  # noqa: E402
 from training.env import env_config  # noqa: E402
-from training.evaluate import MAX_WATCH_S, run_episodes, scenario_config, summarise  # noqa: E402
+from training.evaluate import check_watch_s, run_episodes, scenario_config, summarise  # noqa: E402
 from vsqp_common.files import write_table_between  # noqa: E402
 
 BEGIN, END = "<!-- offline-faults:begin -->", "<!-- offline-faults:end -->"
@@ -108,8 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         ]
         for law in args.guidance:  # a missing or bad policy file: one line, before any episode
             make_guidance(law, 1)
-        if not (math.isfinite(args.watch_s) and 0.0 <= args.watch_s <= MAX_WATCH_S):
-            raise ValueError(f"--watch-s must be within 0-{MAX_WATCH_S:g} s, got {args.watch_s}")
+        check_watch_s(args.watch_s)
     except ValueError as exc:  # (a PolicyFileError is one)
         print(f"offline_faults: {exc}", file=sys.stderr)
         return 2

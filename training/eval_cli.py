@@ -10,7 +10,7 @@ contact``, the default since 2026-12-16); ``--judge step-end`` judges it at the 
 0.1 s guidance step as training does (about 0.07 m/s softer: the figures before). With
 ``--plots`` it also writes the box plots (v_dz, d_xy, ttc) and the height-over-time
 trajectories of the first episodes. ``--watch-s S`` gives a deck dock that asks for it
-(``wave-dock-v3``) the deck of the S s before the descent, as the companion's approach
+(``wave-dock-v3`` and ``-v4``) the deck of the S s before the descent, as the companion's approach
 hover does (its ``dock_watch_s``, 20 s); by default nothing is seen before the descent, as
 in training, and v3 flies as v2. Errors (bad scenario, malformed CSV, unusable
 policy file) are one line on stderr and exit status 2.
@@ -19,7 +19,6 @@ policy file) are one line on stderr and exit status 2.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
@@ -29,7 +28,7 @@ from companion.guidance import GUIDANCE_NAMES
 from companion.policy import PolicyFileError
 from sitl.ship import RecordFormatError
 from training.env import env_config
-from training.evaluate import JUDGES, MAX_WATCH_S, format_summary, run_episodes, scenario_config, summarise
+from training.evaluate import JUDGES, check_watch_s, format_summary, run_episodes, scenario_config, summarise
 from vsqp_common.files import write_json_atomic
 
 
@@ -79,17 +78,15 @@ def main(argv: list[str] | None = None) -> int:
         type=float,
         default=0.0,
         metavar="S",
-        help="the deck seen S s before the descent, given to a dock that asks for it (wave-dock-v3), as the "
+        help="the deck seen S s before the descent, given to a dock that asks for it (wave-dock-v3 and -v4), as the "
         "companion's approach hover gives it (dock_watch_s 20); 0 (default): none, as in training",
     )
     args = p.parse_args(argv)
     if args.episodes < 1:
         print("vsqp-eval: --episodes must be at least 1", file=sys.stderr)
         return 2
-    if not (math.isfinite(args.watch_s) and 0.0 <= args.watch_s <= MAX_WATCH_S):
-        print(f"vsqp-eval: --watch-s must be within 0-{MAX_WATCH_S:g} s, got {args.watch_s}", file=sys.stderr)
-        return 2
     try:
+        check_watch_s(args.watch_s)
         overrides = {}
         if args.env_config is not None:
             data = yaml.safe_load(args.env_config.read_text()) or {}

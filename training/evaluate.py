@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from companion.docking import MAX_WATCH_S, WaveDock
 from companion.docking import STEP_S as DOCK_STEP_S
-from companion.docking import WaveDock
 from companion.guidance import GuidanceLaw, Kinematics, PpoGuidance, dock_of, make_guidance
 from companion.observation import accel_to_action
 from sitl.ship import RecordedShip
@@ -32,7 +32,6 @@ the first 100 Hz step at the landing height (DESIGN.md's "first instant"), where
 judges it too. Training keeps the config's own (1: the step's end, which reads impacts
 about 0.07 m/s soft) for speed."""
 JUDGES = ("contact", "step-end")
-MAX_WATCH_S = 60.0  # the longest deck watched before the descent (the companion's dock_watch_s bound)
 
 
 def scenario_config(scenario: str, base: EnvConfig | None = None, judge: str = "contact") -> EnvConfig:
@@ -105,6 +104,14 @@ def run_episodes(
             break
     trajectories = {k: np.array(v) for k, v in traj.items()} if record_trajectories else None
     return [info for info in infos if info is not None], trajectories
+
+
+def check_watch_s(watch_s: float) -> float:
+    """``watch_s`` if it is a deck watch the companion could fly (0 to ``MAX_WATCH_S``), else
+    a ValueError naming the command-line option that gave it."""
+    if not (math.isfinite(watch_s) and 0.0 <= watch_s <= MAX_WATCH_S):
+        raise ValueError(f"--watch-s must be within 0-{MAX_WATCH_S:g} s, got {watch_s}")
+    return watch_s
 
 
 def watch_deck(dock: WaveDock, core: LandingCore, index: np.ndarray, watch_s: float) -> None:

@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     sink.setblocking(False)
     link = MavlinkLink(f"udpout:127.0.0.1:{sink.getsockname()[1]}")
     cfg = CompanionConfig(approach_settle_s=0.0)
-    WATCH_S = cfg.dock_watch_s + 1.0
+    watch_s = cfg.dock_watch_s + 1.0
     comp = Companion(cfg, PpoGuidance(policy), link)
     enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     ship = mavlink.MAVLink(None, srcSystem=17, srcComponent=1)
@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
             comp.on_message(m, mono)
 
     def world(t):  # over the pad at 10 m while the deck is watched (CompanionConfig.dock_watch_s), then down
-        d = t - WATCH_S
+        d = t - watch_s
         if d < 0:
             return np.array([0.1, -0.1, -10.0]), np.zeros(3)
         z = -10.0 + 0.5 * d if d < 15 else -2.5
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         enc,
         0.0,
     )
-    for k in range(args.steps + 50 + int(WATCH_S / 0.1)):
+    for k in range(args.steps + 50 + int(watch_s / 0.1)):
         t = 0.1 * k
         tb = int(t * 1000)
         pos, vel = world(t)
