@@ -236,7 +236,8 @@ def test_record_round_trip(heave, dt):
     t = np.arange(len(heave)) * dt
     rec = parse_record_csv(csv_lines(t, heave), "p.csv")
     np.testing.assert_allclose(-rec.pos_ned_m[:, 2], heave, atol=1e-6)
-    np.testing.assert_allclose(rec.time_s, np.round(t, 4))
+    written = [float(f"{x:.4f}") for x in t]  # as csv_lines wrote them: np.round may round a half the other way
+    np.testing.assert_allclose(rec.time_s, written)
 
 
 def sampled_sine_record(rate_hz=5.0, duration_s=200.0, freq_hz=0.125, amp_m=0.5) -> MotionRecord:
