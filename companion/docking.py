@@ -73,13 +73,30 @@ starts only within ``max_start_gap_m`` (1.5 m) of the touchdown height: from 8 m
 3 s at most dove onto the deck. Without a watched deck (the gym's episodes start at 10 m
 with none) version 3 flies as version 2.
 
-**Version 4** (``wave-dock-v4``, :class:`WaveDockV4`; shipped) may start a plan while the
+**Version 4** (``wave-dock-v4``, :class:`WaveDockV4`) may start a plan while the
 deck still rises, for the trough after its crest (within ``trough_s`` too). Versions 1-3
 start only past a crest, and on a deck falling from it faster than the vehicle can follow
 (2-3 m/s^2 at its peaks, the command's limit 2.5) that plan missed its trough by 0.6-1.2 m
 and was not started: the network landed those decks 85 % offline and crashed the fault
 matrix's hard cell on them. Started before the crest, the vehicle is already descending
 when the deck turns.
+
+**Version 5** (``wave-dock-v5``, :class:`WaveDockV5`; shipped) also follows down the decks
+the wave fit refuses: a spectral sea's, whose two harmonics of one frequency forecast 2 s
+within 0.1-0.6 m, left to the network by versions 1-4 (it lands sea states 3-5 at a mean
+0.24-0.34 m/s, 1.6-2.3 times softer than PID_rel, where the issue asks 3). A linear
+predictor (:func:`ar_fit`, order ``follow_order``, least squares over the deck's memory)
+of a sum of sinusoids is exact, and of the seas' narrow band of them forecasts 1 s within
+millimetres (a median 2 mm over sea states 3-5, the paper's walked deck 56 mm). Where the
+wave fit's test fails, the deck moves at least ``min_sigma_m``, and the predictor fitted up
+to ``follow_test_s`` ago forecast the time since within ``follow_predictable_m`` for
+``follow_sustain`` steps in a row, a vehicle within ``max_start_gap_m`` of the touchdown
+height starts a follow plan: the same gap curve (closing at ``follow_close_m_s`` on
+average, at ``settle_m_s`` at its end and on to the deck) on the predictor's forecast
+(:func:`ar_ahead`) instead of to a trough, planned by the same controller. A plan its
+vehicle cannot fly (``max_miss_m``) is not started; the lost and overdue rules and the
+handover hold as for the trough plans. The paper's walked decks fail the test and fly as
+version 4 (docs/training_log.md, "Following a sea's deck").
 
 The vehicle's inner-loop states beyond its measured position, velocity and acceleration
 come from the model run on the commands this law returned (:attr:`WaveDock.model_state`).
@@ -101,6 +118,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from companion.flight_law import HandoverBook
 from companion.observation import ACCEL_LIMIT_NED_M_S2
@@ -183,6 +201,68 @@ def _by_length(count: np.ndarray, least: int):
         yield int(size), np.flatnonzero(length == size)
 
 
+AR_PAST = 4  # positions before the newest the forecast's spline runs through (smooth at the start)
+
+
+def ar_fit(up_m: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """The linear predictor of each column of ``up_m`` ``(L, n)`` (newest first, ``STEP_S``
+    apart): ``y[t] = sum_i c_i y[t-1-i]`` on the positions relative to the newest, by least
+    squares over the whole memory. Returns ``c`` ``(order, n)`` and those relative
+    positions, oldest first ``(L, n)``. A sum of K sinusoids obeys such a recurrence of
+    order 2K exactly; a sea's narrow band of them nearly, over a few seconds."""
+    y = (up_m - up_m[:1])[::-1]
+    rows = len(y) - order
+    lagged = np.stack([y[order - 1 - i : order - 1 - i + rows] for i in range(order)], axis=-1)  # (rows, n, order)
+    normal = np.einsum("rnp,rnq->npq", lagged, lagged)
+    normal += (1e-12 * np.trace(normal, axis1=1, axis2=2)[:, None, None] + 1e-15) * np.eye(order)  # a still deck's
+    rhs = np.einsum("rnp,rn->np", lagged, y[order:])
+    return np.linalg.solve(normal, rhs[..., None])[..., 0].T, y
+
+
+def ar_run(coef: np.ndarray, y: np.ndarray, steps: int) -> np.ndarray:
+    """``steps`` positions ``(steps, n)`` after the newest of ``y`` (oldest first, relative
+    to the newest), the predictor ``coef`` run on its own forecasts."""
+    order = len(coef)
+    hist = y[::-1][:order].copy()  # newest first
+    out = np.empty((steps, y.shape[1]))
+    for k in range(steps):
+        out[k] = np.einsum("pn,pn->n", coef, hist)
+        hist = np.vstack([out[k][None], hist[:-1]])
+    return out
+
+
+def ar_forecast_error(buf: np.ndarray, count: np.ndarray, lag: int, order: int) -> np.ndarray:
+    """Per deck, the rms error of the predictor fitted on its positions up to ``lag`` steps
+    ago over the ``lag`` since (inf where there are too few positions)."""
+    err = np.full(buf.shape[1], np.inf)
+    for length, cols in _by_length(count, MIN_FIT + lag):
+        past = buf[lag:length, cols]
+        coef, y = ar_fit(past, order)
+        ahead = ar_run(coef, y, lag) + past[0]
+        err[cols] = np.sqrt(np.mean((ahead - buf[:lag, cols][::-1]) ** 2, axis=0))
+    return err
+
+
+def ar_ahead(buf: np.ndarray, count: np.ndarray, rows: np.ndarray, order: int):
+    """The decks ``rows``' forecasts by their predictors, as :func:`wave_ahead` gives the
+    fit's: a function of ``t`` ``(H, len(rows))`` (s after the newest position, up to the
+    plan's horizon and the loop's delay) returning the rise over the newest position, the
+    velocity and the acceleration, each ``(H, len(rows))``, from a cubic spline through the
+    last positions and the forecast (scipy)."""
+    steps = HORIZON + LEAD_HISTORY + 2
+    path = np.zeros((AR_PAST + 1 + steps, len(rows)))
+    for length, cols in _by_length(count[rows], MIN_FIT):
+        coef, y = ar_fit(buf[:length, rows[cols]], order)
+        path[:, cols] = np.vstack([y[-1 - AR_PAST :], ar_run(coef, y, steps)])
+    spline = CubicSpline(STEP_S * np.arange(-AR_PAST, steps + 1), path, axis=0)
+    cols = np.arange(len(rows))
+
+    def ahead(t: np.ndarray):
+        return tuple(spline(t, nu)[:, cols, cols] for nu in (0, 1, 2))
+
+    return ahead
+
+
 @dataclass
 class WaveDock(HandoverBook):
     """The dock for ``n`` vehicles (module docstring). Its deck is its own memory
@@ -213,6 +293,13 @@ class WaveDock(HandoverBook):
     watch_s: float = 0.0  # ...and the owner gives the deck seen this long before the descent (watch_deck)
     # wave-dock-v4's (WaveDockV4)
     start_rising: bool = False  # a plan may start while the deck still rises, for the trough after its crest
+    # wave-dock-v5's (WaveDockV5)
+    follow: bool = False  # a deck the wave fit does not forecast but a linear predictor does is followed down
+    follow_order: int = 12  # the predictor's order (positions STEP_S apart)
+    follow_test_s: float = 1.0  # its fit up to this long ago must forecast the time since...
+    follow_predictable_m: float = 0.02  # ...within this (rms)...
+    follow_sustain: int = 10  # ...this many steps in a row
+    follow_close_m_s: float = 0.4  # the follow plan's mean closing rate (its end's is settle_m_s)
     name: str = "wave-dock-v1"
 
     def __post_init__(self) -> None:
@@ -220,7 +307,9 @@ class WaveDock(HandoverBook):
         self._model = discretise(MODEL_ORDER, STEP_S)
         self.model_state = np.zeros((self._model.n_states, self.n))  # up-positive
         self._open_book(self.n)
-        self._docking = np.zeros(self.n, dtype=bool)
+        self._docking = np.zeros(self.n, dtype=bool)  # flying a plan to a trough
+        self._following = np.zeros(self.n, dtype=bool)  # flying a follow plan (follow)
+        self._follow_good = np.zeros(self.n, dtype=int)  # steps in a row the predictor's test passed
         self._good = np.zeros(self.n, dtype=int)
         self._tau = np.zeros(self.n)  # s to the planned trough
         self._span = np.ones(self.n)  # s from the dock's start to the trough
@@ -234,8 +323,8 @@ class WaveDock(HandoverBook):
 
     def reset(self, index: np.ndarray | slice) -> None:
         self._reset_book(index)
-        self._docking[index] = False
-        self._good[index] = 0
+        self._docking[index] = self._following[index] = False
+        self._good[index] = self._follow_good[index] = 0
         self.model_state[:, index] = 0.0
         self._open[:, index] = 0.0
         self._sxy[index] = self._sxx[index] = 0.0
@@ -283,7 +372,7 @@ class WaveDock(HandoverBook):
 
     def hand_over(self, index: np.ndarray | slice) -> None:
         super().hand_over(index)
-        self._docking[index] = False
+        self._docking[index] = self._following[index] = False
 
     def predictable(self, buf: np.ndarray, count: np.ndarray) -> np.ndarray:
         """Update and return which decks are predictable, from the tracker's positions
@@ -324,12 +413,20 @@ class WaveDock(HandoverBook):
         live = ~self._handed_over
         if live.any():
             out = self._dock(z, vz, az, pad_up, accel, live)
-        self._flew = self._docking.copy()
+        self._flew = self._docking | self._following
         self._flown += self._flew
         self._track(z, vz, az, out)
         return out
 
     def _dock(self, z, vz, az, pad_up, accel, live) -> np.ndarray:
+        out = self._dock_wave(z, vz, az, pad_up, accel, live & ~self._following)
+        if self.follow:
+            out = self._dock_follow(z, vz, az, pad_up, out, live)
+        return out
+
+    def _dock_wave(self, z, vz, az, pad_up, accel, live) -> np.ndarray:
+        """The plans to a trough of the decks the wave fit forecasts (steps 1-2 of the module
+        docstring), for the vehicles ``live``."""
         buf, count = self.deck.buf, np.minimum(self.deck.count, len(self.deck.buf))
         ok = self.predictable(buf, count) & live
         if self.min_sigma_m > 0 and ok.any():
@@ -356,10 +453,52 @@ class WaveDock(HandoverBook):
         if not fly.any():
             return accel
         r = rows[fly]
-        down, miss = self._plan(z[r], vz[r], az[r], pad_up[r], omega[fly], coef[:, fly], r)
-        unmet = np.isin(r, new) & (miss > self.max_miss_m)  # a plan the vehicle cannot fly: not started
+        om, cf = omega[fly], coef[:, fly]
+        plan = self._plan(z[r], vz[r], az[r], pad_up[r], lambda t: wave_ahead(om, cf, t), r)
+        return self._fly(accel, r, *plan, new, self._docking)
+
+    def _dock_follow(self, z, vz, az, pad_up, accel, live) -> np.ndarray:
+        """Version 5's follow plans (module docstring): a vehicle within ``max_start_gap_m``
+        over a deck the wave fit's gate refuses, moving at least ``min_sigma_m``, whose
+        linear predictor (:func:`ar_fit`) forecast the last ``follow_test_s`` within
+        ``follow_predictable_m``, closes the gap at ``follow_close_m_s`` on average and at
+        ``settle_m_s`` at the end, tracking the predictor's forecast of the deck."""
+        buf, count = self.deck.buf, np.minimum(self.deck.count, len(self.deck.buf))
+        gap = z - pad_up - self.touchdown_m
+        lag = int(round(self.follow_test_s / STEP_S))
+        least = MIN_FIT + lag
+        idle = live & ~self._docking & ~self._following & (self._good == 0) & (count >= least)  # the wave test fails
+        if self.min_sigma_m > 0 and idle.any():
+            idle &= self.deck.spread() >= self.min_sigma_m
+        passed = np.zeros(self.n, dtype=bool)
+        if idle.any():
+            err = ar_forecast_error(buf, np.where(idle, count, 0), lag, self.follow_order)
+            passed = err < self.follow_predictable_m
+        self._follow_good = np.where(passed, self._follow_good + 1, 0)
+        could = (self._follow_good >= self.follow_sustain) & (gap > self.min_gap_m) & (gap < self.max_start_gap_m)
+        new = np.flatnonzero(could)
+        if len(new):
+            span = np.maximum(2.0 * gap[new] / (self.follow_close_m_s + self.settle_m_s), self.trough_s[0])
+            self._following[new], self._follow_good[new] = True, 0
+            self._tau[new], self._span[new], self._gap0[new] = span, span, gap[new]
+        r = np.flatnonzero(self._following & live)
+        if len(r):
+            lost = self._lost(gap[r], r)
+            self._following[r[lost]] = False  # the network's, until a new plan starts
+            r = r[~lost]
+        if not len(r):
+            return accel
+        plan = self._plan(z[r], vz[r], az[r], pad_up[r], ar_ahead(buf, count, r, self.follow_order), r)
+        return self._fly(accel, r, *plan, new, self._following)
+
+    def _fly(self, accel, r, down, miss, new, flying) -> np.ndarray:
+        """``accel`` with the vertical of the vehicles ``r`` their plans' first commands
+        ``down``, except a plan started now (``new``) whose bounded solution misses by more
+        than ``max_miss_m``: the vehicle cannot fly it, and it is not started (``flying``,
+        the mode's flags, cleared). A non-finite network command stays non-finite."""
+        unmet = np.isin(r, new) & (miss > self.max_miss_m)
         if unmet.any():
-            self._docking[r[unmet]] = False
+            flying[r[unmet]] = False
             r, down = r[~unmet], down[~unmet]
             if not len(r):
                 return accel
@@ -414,16 +553,18 @@ class WaveDock(HandoverBook):
         want, _ = self._gap_ref(tau, rows)
         return ((tau < 0) & (gap - want > self.LOST_M)) | (tau < -self.OVERDUE_S)
 
-    def _plan(self, z, vz, az, pad_up, omega, coef, r) -> np.ndarray:
+    def _plan(self, z, vz, az, pad_up, ahead, r) -> np.ndarray:
         """The first planned command (down, m/s^2) of the docking vehicles ``r``, and by how
         far (m) the plan's own prediction of the vehicle misses the reference at the trough
         (the bounds can make a plan unflyable: a deck falling away faster than the vehicle
-        can follow it down)."""
+        can follow it down). ``ahead(t)``: the deck's forecast rise over its newest position,
+        velocity and acceleration at ``t`` ``(H, len(r))`` s after it (:func:`wave_ahead` of
+        the fit, or the follow plan's :func:`ar_ahead`)."""
         p = self.planner
         lead = self._lead_q[r] * (STEP_S / LEAD_SUBSTEPS)  # the plan starts where this step's command acts
         j = np.arange(1, HORIZON + 1)[:, None] * STEP_S + lead[None, :]  # (H, n): s after the observation
-        rise, vel, _ = wave_ahead(omega, coef, j)
-        _, _, acc_mid = wave_ahead(omega, coef, j - 0.5 * STEP_S)
+        rise, vel, _ = ahead(j)
+        _, _, acc_mid = ahead(j - 0.5 * STEP_S)
         gap, gap_rate = self._gap_ref(self._tau[r][None, :] - j, r)
         p_ref = pad_up[None, :] + rise + self.touchdown_m + gap
         v_ref = vel + gap_rate
@@ -526,3 +667,13 @@ class WaveDockV4(WaveDockV3):
 
     start_rising: bool = True
     name: str = "wave-dock-v4"
+
+
+@dataclass
+class WaveDockV5(WaveDockV4):
+    """``wave-dock-v5``: version 4, and a deck the wave fit does not forecast (a spectral
+    sea's) but a linear predictor does is followed down instead of left to the network
+    (``follow``; docs/training_log.md, "Following a sea's deck")."""
+
+    follow: bool = True
+    name: str = "wave-dock-v5"

@@ -53,7 +53,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from companion.docking import WaveDock, WaveDockV2, WaveDockV3, WaveDockV4
+from companion.docking import WaveDock, WaveDockV2, WaveDockV3, WaveDockV4, WaveDockV5
 from companion.flight_law import HandoverBook
 from companion.observation import (
     ACCEL_LIMIT_NED_M_S2,
@@ -366,6 +366,7 @@ DESCENT_FACTORIES = {
     "wave-dock-v2": WaveDockV2,
     "wave-dock-v3": WaveDockV3,
     "wave-dock-v4": WaveDockV4,
+    "wave-dock-v5": WaveDockV5,
 }
 
 

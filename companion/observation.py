@@ -167,14 +167,20 @@ flight). Names joined by ``+`` fly one after the other on each step's command.
                     without a watched deck (the gym's episodes) it flies as version 2
 ``wave-dock-v4``    ``companion.docking.WaveDockV4``: version 3 whose plan may start while the
                     deck still rises, for the trough after its crest
+``wave-dock-v5``    ``companion.docking.WaveDockV5``: version 4, and a deck the wave fit refuses
+                    but a linear predictor (order 12) forecast the last 1 s within 0.01 m
+                    rms, moving at least 0.1 m, is followed down from 1.5 m over the
+                    touchdown height on that predictor's forecast
 ``calm-fast-v1+``   both: the calm descent, then the dock (the shipped file from 2026-12-18,
 ``wave-dock-v1``    tenth session, to the eleventh)
 ``calm-fast-v1+``   the calm descent, then version 2 of the dock (the shipped file from
 ``wave-dock-v2``    2026-12-18, eleventh session, to the twentieth)
 ``calm-fast-v1+``   the calm descent, then version 3 of the dock (the shipped file from
 ``wave-dock-v3``    2026-12-18, twentieth session, to the twenty-first)
-``calm-fast-v1+``   the calm descent, then version 4 of the dock (the shipped file since
-``wave-dock-v4``    2026-12-18, twenty-first session)
+``calm-fast-v1+``   the calm descent, then version 4 of the dock (the shipped file from
+``wave-dock-v4``    2026-12-18, twenty-first session, to the twenty-second)
+``calm-fast-v1+``   the calm descent, then version 5 of the dock (the shipped file since
+``wave-dock-v5``    2026-12-18, twenty-second session)
 ==================  ===========================================================================
 
 Why ``pd-v1``: the policies trained on all three axes hold the vehicle 0.13-0.18 m off
@@ -377,6 +383,8 @@ DESCENT_LAWS = (
     "calm-fast-v1+wave-dock-v3",
     "wave-dock-v4",
     "calm-fast-v1+wave-dock-v4",
+    "wave-dock-v5",
+    "calm-fast-v1+wave-dock-v5",
 )
 
 

@@ -31,8 +31,8 @@ key                    content
 ``descent``            optional: flight laws for the vertical over a calm deck's first
                        metres and a predictable deck's touchdown, ``none`` (absent),
                        ``calm-fast-v1``, ``wave-dock-v1``, ``wave-dock-v2``,
-                       ``wave-dock-v3``, ``wave-dock-v4``, or a chain such as
-                       ``calm-fast-v1+wave-dock-v4``
+                       ``wave-dock-v3``, ``wave-dock-v4``, ``wave-dock-v5``, or a chain
+                       such as ``calm-fast-v1+wave-dock-v5``
                        (``companion.observation.DESCENT_LAWS``). Not trained; set by
                        ``python -m training.descent``. Since 2026-12-18 (later; the
                        dock since its tenth session, version 2 since the

@@ -204,7 +204,7 @@ def test_the_command_sets_the_law_and_takes_it_off(tmp_path, capsys):
     src = save_policy(tmp_path / "in.npz", _policy())
     out = tmp_path / "out.npz"
     assert descent_cli.main(["--policy", str(src), "--out", str(out)]) == 0
-    assert load_policy(out).descent == descent_cli.DEFAULT_LAW == "calm-fast-v1+wave-dock-v4"
+    assert load_policy(out).descent == descent_cli.DEFAULT_LAW == "calm-fast-v1+wave-dock-v5"
     assert load_policy(src).descent == "none"
     a, b = load_policy(out), load_policy(src)
     np.testing.assert_array_equal(a.act(np.ones(a.obs_size)), b.act(np.ones(b.obs_size)))  # the network unchanged

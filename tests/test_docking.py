@@ -8,7 +8,21 @@ from functools import partial
 import numpy as np
 import pytest
 
-from companion.docking import HORIZON, STEP_S, WaveDock, WaveDockV2, WaveDockV3, WaveDockV4, box_qp, dock_planner
+from companion.docking import (
+    HORIZON,
+    STEP_S,
+    WaveDock,
+    WaveDockV2,
+    WaveDockV3,
+    WaveDockV4,
+    WaveDockV5,
+    ar_ahead,
+    ar_fit,
+    ar_forecast_error,
+    ar_run,
+    box_qp,
+    dock_planner,
+)
 from companion.guidance import DescentChain, Kinematics, PpoGuidance, make_descent
 from companion.observation import DESCENT_LAWS, HEAVE_LAGS_S, accel_to_action
 from companion.policy import SHIPPED_POLICY, load_policy
@@ -485,3 +499,107 @@ def test_watched_version_4_lands_the_fast_decks_version_3_crashed_on():
     assert fast.sum() >= 5
     assert landed["v4"][fast].sum() > landed["v3"][fast].sum()
     assert landed["v4"].sum() >= landed["v3"].sum()
+
+
+def _sea_like(t: np.ndarray, seed: int = 0) -> np.ndarray:
+    """Five sinusoids of a sea's band (0.6-0.9 rad/s), 0.6 m in all: two harmonics of one
+    frequency cannot forecast it over seconds, a linear predictor of order 12 can."""
+    rng = np.random.default_rng(seed)
+    omega, amp, phase = rng.uniform(0.6, 0.9, 5), rng.uniform(0.1, 0.2, 5), rng.uniform(0, 2 * np.pi, 5)
+    return (amp[:, None] * np.sin(omega[:, None] * t[None] + phase[:, None])).sum(axis=0)
+
+
+def test_the_linear_predictor_forecasts_a_sum_of_sinusoids_and_not_a_random_walk():
+    """A sum of five sinusoids obeys a recurrence of order 10: the order-12 predictor fitted
+    on 20 s forecasts its next second within 0.1 mm and 3 s within 5 mm, where the random walk of the paper's
+    deck (0.01 m a step) leaves its 1 s test over the 0.02 m bound."""
+    t = np.arange(230) * STEP_S
+    sea = _sea_like(t)
+    past = sea[:200][::-1, None]  # newest first
+    coef, rel = ar_fit(past, 12)
+    ahead = ar_run(coef, rel, 30)[:, 0] + sea[199]
+    miss = np.abs(ahead - sea[200:])
+    assert miss[:10].max() < 1e-4 and miss.max() < 5e-3
+    decks = np.stack([sea[:200], _paper_like(t[:200], walk_seed=3)], axis=1)[::-1]  # newest first
+    err = ar_forecast_error(decks, np.array([200, 200]), lag=10, order=12)
+    assert err[0] < 1e-3 < WaveDockV5.follow_predictable_m < err[1]
+    assert np.isinf(ar_forecast_error(decks, np.array([50, 50]), lag=10, order=12)).all()  # too few positions
+
+
+def test_the_predictors_forecast_gives_the_decks_velocity_and_acceleration():
+    """The spline through the forecast: rise, velocity and acceleration of the sea-like deck
+    at the plan's times, each vehicle at its own loop delay, within 1 mm, 5 mm/s and 2 cm/s^2
+    over the first 1.5 s, and the rise within 1 cm over the 3 s horizon."""
+    t = np.arange(300) * STEP_S
+    decks = np.stack([_sea_like(t, 0), _sea_like(t, 3)], axis=1)
+    buf = decks[:200][::-1]
+    ahead = ar_ahead(buf, np.array([200, 200]), np.arange(2), 12)
+    j = np.arange(1, HORIZON + 1)[:, None] * STEP_S + np.array([0.0, 0.13])[None]
+    rise, vel, acc = ahead(j)
+    now = t[199]
+    for c, seed in enumerate((0, 3)):
+        h = 1e-4
+        up = partial(_sea_like, seed=seed)
+        truth = up(now + j[:, c]) - up(now)
+        v = (up(now + j[:, c] + h) - up(now + j[:, c] - h)) / (2 * h)
+        a = (up(now + j[:, c] + h) - 2 * up(now + j[:, c]) + up(now + j[:, c] - h)) / h**2
+        near = slice(0, 15)  # the plan's first 1.5 s, where its commands act
+        np.testing.assert_allclose(rise[near, c], truth[near], atol=1e-3)
+        np.testing.assert_allclose(vel[near, c], v[near], atol=5e-3)
+        np.testing.assert_allclose(acc[near, c], a[near], atol=2e-2)
+        np.testing.assert_allclose(rise[:, c], truth, atol=1e-2)
+
+
+def test_version_5_follows_a_sea_deck_that_version_4_leaves_to_the_network():
+    """Watched 20 s, a vehicle 1 m over the sea-like deck: the wave fit's gate refuses it,
+    so v4 never flies; v5 starts a follow plan once its predictor has passed its test 10
+    steps in a row. On the paper-like deck v5 flies as v4, step for step."""
+    t = np.arange(400) * STEP_S
+
+    def flown(dock, deck):
+        dock.watch_deck(slice(None), deck[:200])
+        return _held(dock, deck[200:], 1.0, follow=True)
+
+    sea = _sea_like(t, 0)
+    assert not flown(WaveDockV4(1), sea)[0].any()
+    v5_flew, v5_starts = flown(WaveDockV5(1), sea)
+    assert v5_starts.any() and np.argmax(v5_starts) >= WaveDockV5.follow_sustain - 1
+    paper = _paper_like(t, 0)
+    np.testing.assert_array_equal(flown(WaveDockV4(1), paper)[0], flown(WaveDockV5(1), paper)[0])
+
+
+def test_version_5_hands_a_followed_vehicle_over_for_good():
+    """A hold (the companion's stale data) hands the follow plan's vehicle to the network:
+    from then on the command passes unchanged."""
+    t = np.arange(300) * STEP_S
+    sea = _sea_like(t, 3)
+    dock = WaveDockV5(1)
+    dock.watch_deck(slice(None), sea[:200])
+    tracker = CrestTracker(1, STEP_S, SCHEDULES["v3"])
+    flew = []
+    for i, up in enumerate(sea[200:]):
+        if i == 40:
+            dock.hand_over(slice(None))
+        net = np.array([[0.1, -0.2, 0.3]])
+        out = dock.command(_kin(np.array([up + 1.0]), np.array([up])), net, tracker)
+        flew.append(bool(dock.flew[0]))
+        if i >= 40:
+            np.testing.assert_array_equal(out, net)
+    assert any(flew[:40]) and not any(flew[40:])
+
+
+@pytest.mark.slow
+def test_watched_version_5_lands_sea_state_3_softer_than_version_4_and_the_paper_case_as_it():
+    """The first 60 validation episodes, 20 s watched: on sea state 3 v5 follows the deck
+    and its mean impact is under two thirds of v4's (100 episodes: 0.09 against 0.24 m/s),
+    landing as often; on the paper case it lands as v4 does."""
+    out = {}
+    for version in ("v4", "v5"):
+        policy = replace(load_policy(SHIPPED_POLICY), descent=f"calm-fast-v1+wave-dock-{version}")
+        for scenario in ("seastate:3", "paper"):
+            cfg = scenario_config(scenario)
+            infos, _ = run_episodes(lambda k, p=policy: PpoGuidance(p, k), cfg, 60, 10000, watch_s=20.0)
+            out[version, scenario] = summarise(infos)
+    assert out["v5", "seastate:3"]["v_rel_z"]["mean"] < (2 / 3) * out["v4", "seastate:3"]["v_rel_z"]["mean"]
+    assert out["v5", "seastate:3"]["success_rate"] >= out["v4", "seastate:3"]["success_rate"]
+    assert out["v5", "paper"]["success_rate"] == out["v4", "paper"]["success_rate"]

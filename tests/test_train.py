@@ -591,4 +591,4 @@ def test_the_shipped_chain_is_the_recipe_of_the_shipped_policy():
     # the export has no descent law; make train gives it the shipped file's after the chain
     recipe = [line.strip() for line in open("Makefile") if "shipped" in line and "$(PY)" in line]
     assert any("training.descent --policy runs/shipped/policy.npz" in line for line in recipe), recipe
-    assert load_policy(SHIPPED_POLICY).descent == "calm-fast-v1+wave-dock-v4"
+    assert load_policy(SHIPPED_POLICY).descent == "calm-fast-v1+wave-dock-v5"

@@ -204,6 +204,12 @@ def describe_law(law) -> str:
             text += f", started within {law.max_start_gap_m:g} m of touchdown"
         if law.start_rising:
             text += " (also while the deck still rises, for the trough after its crest)"
+        if law.follow:
+            text += (
+                f"; a deck that fit refuses but an order-{law.follow_order} linear predictor forecasts "
+                f"{law.follow_test_s:g} s within {law.follow_predictable_m:g} m ({law.follow_sustain} steps in a row) "
+                f"is followed down on that forecast, closing at {law.follow_close_m_s:g} m/s on average"
+            )
         if law.watch_s > 0:
             text += f"; over MAVLink it is given the {law.watch_s:g} s of deck seen before the descent"
         return text

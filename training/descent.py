@@ -1,7 +1,7 @@
 """Set a policy file's descent law: who flies the vertical over a calm deck's first metres
 and a predictable deck's touchdown.
 
-    python -m training.descent --policy FILE [--law calm-fast-v1+wave-dock-v4] [--out FILE]
+    python -m training.descent --policy FILE [--law calm-fast-v1+wave-dock-v5] [--out FILE]
 
 The laws (``companion.observation.DESCENT_LAWS``: ``companion.guidance.CalmDescent``,
 ``companion.docking.WaveDock`` and ``WaveDockV2``, or a chain) are flight laws, not trained: the
@@ -22,7 +22,7 @@ from pathlib import Path
 from companion.observation import DESCENT_LAWS
 from companion.policy import PolicyFileError, load_policy, save_policy
 
-DEFAULT_LAW = "calm-fast-v1+wave-dock-v4"
+DEFAULT_LAW = "calm-fast-v1+wave-dock-v5"
 
 
 def run(policy_path: str | Path, law: str = DEFAULT_LAW, out: str | Path | None = None) -> Path:
