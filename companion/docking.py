@@ -300,6 +300,7 @@ class WaveDock(HandoverBook):
     follow_predictable_m: float = 0.02  # ...within this (rms)...
     follow_sustain: int = 10  # ...this many steps in a row
     follow_close_m_s: float = 0.4  # the follow plan's mean closing rate (its end's is settle_m_s)
+    follow_max_accel_m_s2: float = 2.0  # a deck forecast to accelerate more over the horizon is not followed
     name: str = "wave-dock-v1"
 
     def __post_init__(self) -> None:
@@ -477,6 +478,10 @@ class WaveDock(HandoverBook):
         self._follow_good = np.where(passed, self._follow_good + 1, 0)
         could = (self._follow_good >= self.follow_sustain) & (gap > self.min_gap_m) & (gap < self.max_start_gap_m)
         new = np.flatnonzero(could)
+        if len(new):  # a deck forecast to accelerate more than the vehicle can follow is not followed
+            grid = np.broadcast_to(STEP_S * np.arange(1, HORIZON + 1)[:, None], (HORIZON, len(new)))
+            _, _, acc = ar_ahead(buf, count, new, self.follow_order)(grid)
+            new = new[np.abs(acc).max(axis=0) < self.follow_max_accel_m_s2]
         if len(new):
             span = np.maximum(2.0 * gap[new] / (self.follow_close_m_s + self.settle_m_s), self.trough_s[0])
             self._following[new], self._follow_good[new] = True, 0

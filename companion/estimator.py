@@ -605,13 +605,21 @@ class ShipEstimator:
     def deck_up_track(self, now_s: float, span_s: float, step_s: float) -> np.ndarray:
         """The pad's up-position every ``step_s`` up to ``now_s``, over the last ``span_s``
         (at most DECK_TOP_KEEP_S, and not before the track's first fix), oldest first and
-        ``now_s`` last: linear between the track's fixes, the last one held after it. Empty
+        ``now_s`` last: linear between the track's fixes, and after the last one predicted
+        from it as the pad the guidance is given is (:meth:`state`), so that the
+        watched deck runs on into the live one without a step (a linear predictor fitted
+        across a step of centimetres forecast a sea's deck 2-5 cm wrong over 1 s). Empty
         before a fix. What the vehicle saw of the deck before its descent (``WaveDock.watch_deck``)."""
         if not self._top:
             return np.empty(0)
         t, d = np.array(self._top).T
         steps = int(max(min(span_s, self.track_span_s(now_s)), 0.0) / step_s + 1e-9)
-        return -np.interp(now_s - step_s * np.arange(steps, -1, -1), t, d)
+        at = now_s - step_s * np.arange(steps, -1, -1)
+        down = np.interp(at, t, d)
+        after = at > t[-1]
+        if after.any() and self.last is not None:
+            down[after] = [self.state(x).pos_ned_m[2] for x in at[after]]
+        return -down
 
     def track_span_s(self, now_s: float) -> float:
         """How far back from ``now_s`` the track's kept fixes reach (at most DECK_TOP_KEEP_S; 0 before a fix)."""

@@ -1225,6 +1225,24 @@ def test_heave_history_from_few_fixes_and_after_a_track_reset():
     np.testing.assert_allclose(ship.heave_history(1.1 + 0.1 * (ship.REACQUIRE_FIXES - 1)), 0.0, atol=1e-3)
 
 
+def test_the_watched_deck_runs_on_into_the_live_one_without_a_step():
+    """Fixes every 0.1 s of a deck rising at 0.5 m/s, the companion's tick 0.06 s after the
+    last: the track's samples lie on the deck, its newest the pad as the guidance is given it
+    (``state``, predicted from the last fix), not the last fix held (3 cm low)."""
+    from companion.estimator import ShipEstimator
+
+    ship = ShipEstimator()
+    ship.set_origin(*ORIGIN)
+    for i in range(51):
+        t = 0.1 * i
+        ship.on_global_position(t, *pymap3d.ned2geodetic(0.0, 0.0, -0.5 * t, *ORIGIN), (0, 0, -0.5))
+    now = 5.06
+    track = ship.deck_up_track(now, 2.0, 0.1)
+    assert len(track) == 21
+    np.testing.assert_allclose(track, 0.5 * (now - 0.1 * np.arange(20, -1, -1)), atol=2e-3)
+    assert track[-1] == pytest.approx(-ship.state(now).pos_ned_m[2], abs=1e-9)
+
+
 def test_approach_floor_and_time_limit_abort():
     from companion.supervisor import Supervisor
 
