@@ -199,6 +199,7 @@ class Companion:
         self.law = law
         self.descent_law = getattr(law, "descent", None)  # a policy file's descent law (CalmDescent), if any
         self.dock = dock_of(self.descent_law)  # its deck dock (WaveDock), if any
+        self._dock_grid_s: float | None = None  # the dock's last grid time (_feed_dock)
         self.out = out
         self.log = log or (lambda text: None)
         self._hold_said: tuple[str, float] | None = None  # the cause of the hold last told, and when
@@ -777,6 +778,7 @@ class Companion:
                 return
             seen = self.predicted(k, now)
             self._gate_dock(now)
+            self._feed_dock(now)
             accel = self.law.accel(seen, 1.0 / self.cfg.rate_hz)[0]
             if not np.all(np.isfinite(accel)):
                 self._abort(now, "non-finite action")
@@ -844,6 +846,18 @@ class Companion:
         if self.dock is None or self.dock.watch_s <= 0:
             return True
         return self.ship.track_span_s(now) >= min(self.cfg.dock_watch_s, self.dock.watch_s)
+
+    def _feed_dock(self, now: float) -> None:
+        """Give a deck dock the pad on its own grid (``WaveDock.feed_deck``): the beacon's
+        track at the dock's step after the last, ``DOCK_STEP_S`` on from the descent's start,
+        not at this tick's time (a tick more than half a step off it starts the grid anew)."""
+        if self.dock is None:
+            return
+        due = now if self._dock_grid_s is None else self._dock_grid_s + DOCK_STEP_S
+        self._dock_grid_s = due if abs(now - due) <= 0.5 * DOCK_STEP_S else now
+        up = self.ship.deck_up_at(np.array([self._dock_grid_s]))
+        if len(up) and np.isfinite(up).all():
+            self.dock.feed_deck(up)
 
     def _watched_deck(self, now: float) -> None:
         """Give a deck dock that asks for it (``WaveDock.watch_s``) the deck the beacon's
@@ -1069,6 +1083,7 @@ class Companion:
             self.supervisor.enter(Phase.LANDING, now)
             self.guidance_start_s = now
             self.law.reset(np.array([0]))
+            self._dock_grid_s = None
             self._watched_deck(now)
             self._say(mavlink.MAV_SEVERITY_INFO, f"Companion: landing with {self.law.name}")
 

@@ -321,6 +321,7 @@ class WaveDock(HandoverBook):
         self._sent = np.zeros((LEAD_HISTORY, self.n))  # the commands returned (up, m/s^2), newest first
         self._lead_q = np.zeros(self.n, dtype=int)  # the loop's delay, in substeps (set_loop_delay)
         self.deck = CrestTracker(self.n, STEP_S, SCHEDULES["v3"])  # the deck's memory (only pushed, never fitted)
+        self._fed: np.ndarray | None = None  # the deck's position this step, if the owner gave it (feed_deck)
 
     def reset(self, index: np.ndarray | slice) -> None:
         self._reset_book(index)
@@ -339,6 +340,15 @@ class WaveDock(HandoverBook):
         :meth:`reset`: the gate then judges the deck from the descent's start."""
         for up in np.asarray(up_m, float)[-int(round(MEMORY_S / STEP_S)) :]:
             self.deck.push(np.broadcast_to(up, np.arange(self.n)[index].shape), index)
+
+    def feed_deck(self, up_m: np.ndarray) -> None:
+        """The decks' up-positions ``(n,)`` at this step's nominal time, for the next
+        :meth:`command` to remember instead of the pad it is given. The companion's ticks
+        come a few milliseconds early or late, and a memory sampled at them is a sea's
+        deck with noise the follow plan's predictor cannot take (over the SITL its 1 s test
+        flickered between 3 and 90 mm); the companion samples the beacon's track on the
+        dock's own 0.1 s grid instead."""
+        self._fed = np.asarray(up_m, float).copy()
 
     def set_loop_delay(self, index: np.ndarray | slice, delay_s: np.ndarray | float) -> None:
         """The loop's delay for the vehicles ``index``: how old their state is when it
@@ -407,7 +417,8 @@ class WaveDock(HandoverBook):
         vz = -k.vehicle_vel_ned_m_s[:, D]
         az = -k.vehicle_accel_ned_m_s2[:, D]
         pad_up = -k.pad_pos_ned_m[:, D]
-        self.deck.push(pad_up)
+        self.deck.push(pad_up if self._fed is None else self._fed)
+        self._fed = None
         if self.learn_gain:
             self._fit_gain(az)
         out = accel

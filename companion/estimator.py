@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymap3d
+from scipy.interpolate import CubicSpline
 
 from companion.observation import HEAVE_LAGS_S
 from vsqp_common.inner_loop import ACC, discretise
@@ -605,17 +606,28 @@ class ShipEstimator:
     def deck_up_track(self, now_s: float, span_s: float, step_s: float) -> np.ndarray:
         """The pad's up-position every ``step_s`` up to ``now_s``, over the last ``span_s``
         (at most DECK_TOP_KEEP_S, and not before the track's first fix), oldest first and
-        ``now_s`` last: linear between the track's fixes, and after the last one predicted
-        from it as the pad the guidance is given is (:meth:`state`), so that the
-        watched deck runs on into the live one without a step (a linear predictor fitted
-        across a step of centimetres forecast a sea's deck 2-5 cm wrong over 1 s). Empty
-        before a fix. What the vehicle saw of the deck before its descent (``WaveDock.watch_deck``)."""
+        ``now_s`` last (:meth:`deck_up_at`). Empty before a fix. What the vehicle saw of the
+        deck before its descent (``WaveDock.watch_deck``)."""
+        if not self._top:
+            return np.empty(0)
+        steps = int(max(min(span_s, self.track_span_s(now_s)), 0.0) / step_s + 1e-9)
+        return self.deck_up_at(now_s - step_s * np.arange(steps, -1, -1))
+
+    def deck_up_at(self, t_s: np.ndarray) -> np.ndarray:
+        """The pad's up-position at the times ``t_s`` (empty before a fix): a cubic spline
+        through the track's fixes (scipy; linear through fewer than four), and after the
+        last fix predicted from it as the pad the guidance is given is (:meth:`state`), so
+        that a deck sampled from the track runs on into the live one without a step (a
+        linear predictor fitted across a step of centimetres, or across the 2-3 mm a line
+        between fixes cuts off a sea's crests, forecast a sea's deck 2-5 cm wrong over 1 s)."""
+        at = np.atleast_1d(np.asarray(t_s, float))
         if not self._top:
             return np.empty(0)
         t, d = np.array(self._top).T
-        steps = int(max(min(span_s, self.track_span_s(now_s)), 0.0) / step_s + 1e-9)
-        at = now_s - step_s * np.arange(steps, -1, -1)
-        down = np.interp(at, t, d)
+        near = t >= at.min() - 1.0  # the fixes the samples lie among (a spline through 30 s for one is waste)
+        near[-4:] = True
+        t, d = t[near], d[near]
+        down = CubicSpline(t, d)(np.clip(at, t[0], t[-1])) if len(t) >= 4 else np.interp(at, t, d)
         after = at > t[-1]
         if after.any() and self.last is not None:
             down[after] = [self.state(x).pos_ned_m[2] for x in at[after]]

@@ -1243,6 +1243,39 @@ def test_the_watched_deck_runs_on_into_the_live_one_without_a_step():
     assert track[-1] == pytest.approx(-ship.state(now).pos_ned_m[2], abs=1e-9)
 
 
+def test_the_dock_is_fed_the_deck_on_its_own_grid_not_at_the_ticks_times():
+    """Ticks 0-9 ms late or early around a 0.1 s grid, a sea-like deck (0.5 m at 0.7 rad/s)
+    in fixes every 0.1 s: the deck dock is given the beacon's track at its grid's times, not
+    the pad at the ticks' (the follow plan's predictor cannot take that jitter). A tick a
+    whole step late starts the grid anew."""
+    from companion.docking import WaveDockV5
+    from companion.estimator import ShipEstimator
+
+    out = Outbox()
+    comp = Companion(CompanionConfig(guidance="pid-rel"), PidRel(1), out)
+    comp.dock, comp.ship = WaveDockV5(1), ShipEstimator()
+    comp.ship.set_origin(*ORIGIN)
+    deck = lambda t: 0.5 * np.sin(0.7 * t)  # noqa: E731  up, m
+    fed, times = [], []
+    jitter = np.random.default_rng(0).uniform(-0.009, 0.009, 60)
+    for i in range(300):
+        t = 0.02 * i
+        if i % 5 == 0:  # a fix every 0.1 s
+            comp.ship.on_global_position(
+                t, *pymap3d.ned2geodetic(0.0, 0.0, -deck(t), *ORIGIN), (0, 0, -0.35 * np.cos(0.7 * t))
+            )
+        if i % 5 == 2 and i >= 100:  # a tick 0.04 s after each fix, jittered
+            now = t + jitter[(i - 100) // 5]
+            comp._feed_dock(now)
+            fed.append(float(comp.dock._fed[0]))
+            times.append(comp._dock_grid_s)
+    steps = np.diff(times)
+    np.testing.assert_allclose(steps, 0.1, atol=1e-9)
+    np.testing.assert_allclose(fed, deck(np.array(times)), atol=1e-3)
+    comp._feed_dock(times[-1] + 0.25)  # a late tick: the grid starts there
+    assert comp._dock_grid_s == pytest.approx(times[-1] + 0.25)
+
+
 def test_approach_floor_and_time_limit_abort():
     from companion.supervisor import Supervisor
 

@@ -208,7 +208,8 @@ def describe_law(law) -> str:
             text += (
                 f"; a deck that fit refuses but an order-{law.follow_order} linear predictor forecasts "
                 f"{law.follow_test_s:g} s within {law.follow_predictable_m:g} m ({law.follow_sustain} steps in a row) "
-                f"is followed down on that forecast, closing at {law.follow_close_m_s:g} m/s on average"
+                f"is followed down on that forecast, closing at {law.follow_close_m_s:g} m/s on average, unless it "
+                f"is forecast to accelerate over {law.follow_max_accel_m_s2:g} m/s^2"
             )
         if law.watch_s > 0:
             text += f"; over MAVLink it is given the {law.watch_s:g} s of deck seen before the descent"
@@ -277,6 +278,16 @@ def main(argv: list[str] | None = None) -> int:
         f"`vsqp-eval --watch-s {WATCH_S:g}`). The gym's episodes, as in training, start with nothing watched; "
         "the issue's targets are judged on those (`ppo`), and on the watched rows beside them.",
     ]
+    followers = [x for x in getattr(law, "laws", [law]) if isinstance(x, WaveDock) and x.follow]
+    if followers:
+        lines += [
+            "",
+            "Over the spectral sea states the dock follows most decks down (`follow`). Their decks are noise-free "
+            "sums of harmonics, which its linear predictor forecasts within millimetres; with 1 mm of noise on "
+            "the deck it sees, its test fails and the network lands them as before (docs/training_log.md, "
+            '"Following a sea\'s deck"). On the measured records it follows few decks, and their success rates '
+            "did not move.",
+        ]
     lines += [
         "",
         "The baselines' gains (`companion/guidance.py`), chosen by `python -m tools.tune_baselines` on the "
