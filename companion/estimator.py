@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymap3d
-from scipy.interpolate import CubicSpline
 
 from companion.observation import HEAVE_LAGS_S
 from vsqp_common.inner_loop import ACC, discretise
@@ -525,6 +524,21 @@ class PadAccelFilter:
         return self.acc
 
 
+def local_cubic(t: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """``y(at)`` by the cubic through the four samples ``(t, y)`` around each time (``t``
+    increasing, at least four; Lagrange's form). A spline through a whole track for the one
+    sample a tick needs cost 0.25 ms; this, a few microseconds."""
+    first = np.clip(np.searchsorted(t, at) - 2, 0, len(t) - 4)
+    idx = first[:, None] + np.arange(4)
+    tt, yy = t[idx], y[idx]
+    w = np.ones_like(tt)
+    for j in range(4):
+        for k in range(4):
+            if k != j:
+                w[:, j] *= (at - tt[:, k]) / (tt[:, j] - tt[:, k])
+    return (w * yy).sum(axis=1)
+
+
 class ShipEstimator:
     """The pad from the beacon's GLOBAL_POSITION_INT, in local NED on ``origin``."""
 
@@ -614,20 +628,25 @@ class ShipEstimator:
         return self.deck_up_at(now_s - step_s * np.arange(steps, -1, -1))
 
     def deck_up_at(self, t_s: np.ndarray) -> np.ndarray:
-        """The pad's up-position at the times ``t_s`` (empty before a fix): a cubic spline
-        through the track's fixes (scipy; linear through fewer than four), and after the
-        last fix predicted from it as the pad the guidance is given is (:meth:`state`), so
-        that a deck sampled from the track runs on into the live one without a step (a
+        """The pad's up-position at the times ``t_s`` (empty before a fix): a cubic through
+        the four fixes around each (:func:`local_cubic`; a line through fewer), and after
+        the last fix predicted from it as the pad the guidance is given is (:meth:`state`),
+        so that a deck sampled from the track runs on into the live one without a step (a
         linear predictor fitted across a step of centimetres, or across the 2-3 mm a line
-        between fixes cuts off a sea's crests, forecast a sea's deck 2-5 cm wrong over 1 s)."""
+        between fixes cuts off a sea's crests, forecast a sea's deck 2-5 cm wrong over 1 s).
+        Only the fixes from a second before the earliest time are read: once a tick, the
+        last few."""
         at = np.atleast_1d(np.asarray(t_s, float))
         if not self._top:
             return np.empty(0)
-        t, d = np.array(self._top).T
-        near = t >= at.min() - 1.0  # the fixes the samples lie among (a spline through 30 s for one is waste)
-        near[-4:] = True
-        t, d = t[near], d[near]
-        down = CubicSpline(t, d)(np.clip(at, t[0], t[-1])) if len(t) >= 4 else np.interp(at, t, d)
+        since = at.min() - 1.0
+        near = []
+        for fix in reversed(self._top):
+            near.append(fix)
+            if fix[0] < since and len(near) >= 4:
+                break
+        t, d = np.array(near[::-1]).T
+        down = local_cubic(t, d, np.clip(at, t[0], t[-1])) if len(t) >= 4 else np.interp(at, t, d)
         after = at > t[-1]
         if after.any() and self.last is not None:
             down[after] = [self.state(x).pos_ned_m[2] for x in at[after]]
