@@ -292,3 +292,32 @@ def test_a_blind_descents_files_are_kept_for_reading(tmp_path, monkeypatch):
     assert (folder / "sitl.json").exists()
     safe = fault_matrix.run_landing(fault_matrix.Cell("safe"), "ppo", 7, 1.0, "paper", 30.0, keep_blind=kept)
     assert not safe["blind"] and sorted(p.name for p in kept.iterdir()) == ["unsafe-ppo-7"]
+
+
+def test_a_kept_landing_of_a_policy_file_is_one_folder(tmp_path, monkeypatch):
+    """``--guidance ppo:runs/x/file.npz --keep``: the landing's files lie in one folder
+    under ``landings/``, not in folders nested after the file's path. The processes are
+    stood in for, as above."""
+
+    class Proc:
+        def __init__(self, args, **kwargs):
+            if "--report-json" in args:
+                report = {"touchdowns": [{"impact_m_s": 0.2, "offset_m": 0.1, "mode": "GUIDED"}]}
+                write_json_atomic(args[args.index("--report-json") + 1], report)
+
+        def terminate(self):
+            pass
+
+        def wait(self, timeout=None):
+            return 0
+
+    def call(args, **kwargs):
+        write_json_atomic(args[args.index("--summary-json") + 1], {"outcome": "landed", "at_touchdown": None})
+        return 0
+
+    monkeypatch.setattr(fault_matrix.subprocess, "Popen", Proc)
+    monkeypatch.setattr(fault_matrix.subprocess, "call", call)
+    kept = tmp_path / "landings"
+    fault_matrix.run_landing(fault_matrix.Cell("loss 10%"), "ppo:runs/s/v.npz", 3, 1.0, "paper", 30.0, keep=kept)
+    assert [p.name for p in kept.iterdir()] == ["loss_10%-ppo:runs_s_v.npz-3"]
+    assert (kept / "loss_10%-ppo:runs_s_v.npz-3" / "sitl.json").exists()

@@ -121,7 +121,7 @@ def run_landing(
     landing's summary, SITL report, relay counts and companion log stay in that folder.
     With ``keep_blind``, a blind descent's files (summary, guidance trace, SITL truth, relay
     counts; no flight log) are copied there, so that a rare one can be read afterwards."""
-    name = f"{cell.name.replace(' ', '_').replace('/', '_')}-{guidance}-{seed}"
+    name = f"{cell.name}-{guidance}-{seed}".replace(" ", "_").replace("/", "_")  # a policy's path: one folder
     with tempfile.TemporaryDirectory(prefix="vsqp-fault-") as tmp:
         tmp = Path(tmp)
         if keep is not None:
