@@ -84,19 +84,23 @@ when the deck turns.
 **Version 5** (``wave-dock-v5``, :class:`WaveDockV5`; shipped) also follows down the decks
 the wave fit refuses: a spectral sea's, whose two harmonics of one frequency forecast 2 s
 within 0.1-0.6 m, left to the network by versions 1-4 (it lands sea states 3-5 at a mean
-0.24-0.34 m/s, 1.6-2.3 times softer than PID_rel, where the issue asks 3). A linear
+0.24-0.35 m/s, 1.6-2.3 times softer than PID_rel, where the issue asks 3). A linear
 predictor (:func:`ar_fit`, order ``follow_order``, least squares over the deck's memory)
 of a sum of sinusoids is exact, and of the seas' narrow band of them forecasts 1 s within
-millimetres (a median 2 mm over sea states 3-5, the paper's walked deck 56 mm). Where the
-wave fit's test fails, the deck moves at least ``min_sigma_m``, and the predictor fitted up
-to ``follow_test_s`` ago forecast the time since within ``follow_predictable_m`` for
-``follow_sustain`` steps in a row, a vehicle within ``max_start_gap_m`` of the touchdown
-height starts a follow plan: the same gap curve (closing at ``follow_close_m_s`` on
-average, at ``settle_m_s`` at its end and on to the deck) on the predictor's forecast
-(:func:`ar_ahead`) instead of to a trough, planned by the same controller. A plan its
-vehicle cannot fly (``max_miss_m``) is not started; the lost and overdue rules and the
-handover hold as for the trough plans. The paper's walked decks fail the test and fly as
-version 4 (docs/training_log.md, "Following a sea's deck").
+millimetres noise-free (a median 2 mm over sea states 3-5, the paper's walked deck 54 mm);
+the beacon's whole millimetres of height make that about 18 mm. Where the wave fit's test
+fails, the deck moves at least ``follow_min_sigma_m``, has not accelerated over
+``follow_max_accel_m_s2`` in its memory, and the predictor fitted up to ``follow_test_s``
+ago forecast the time since within ``follow_predictable_m`` (the median of its last
+``follow_sustain`` tests), a vehicle within ``max_start_gap_m`` of the touchdown height
+starts a follow plan: the same gap curve (closing at ``follow_close_m_s`` on average, at
+``settle_m_s`` at its end and on to the deck) on the predictor's forecast
+(:func:`ar_ahead`) instead of to a trough, planned by the same controller. A deck forecast
+to accelerate over ``follow_max_accel_m_s2`` within the horizon, or a plan its vehicle
+cannot fly (``max_miss_m``), is not started; the lost and overdue rules and the handover
+hold as for the trough plans. The paper's walked decks mostly fail the test and fly as
+version 4; calm decks (the measured records) are the network's (docs/training_log.md,
+"Following a sea's deck").
 
 The vehicle's inner-loop states beyond its measured position, velocity and acceleration
 come from the model run on the commands this law returned (:attr:`WaveDock.model_state`).
@@ -297,10 +301,11 @@ class WaveDock(HandoverBook):
     follow: bool = False  # a deck the wave fit does not forecast but a linear predictor does is followed down
     follow_order: int = 12  # the predictor's order (positions STEP_S apart)
     follow_test_s: float = 1.0  # its fit up to this long ago must forecast the time since...
-    follow_predictable_m: float = 0.02  # ...within this (rms)...
-    follow_sustain: int = 10  # ...this many steps in a row
+    follow_predictable_m: float = 0.02  # ...within this (rms), the median of...
+    follow_sustain: int = 10  # ...its last this many tests (a step the deck was not a candidate counts as failed)
     follow_close_m_s: float = 0.4  # the follow plan's mean closing rate (its end's is settle_m_s)
-    follow_max_accel_m_s2: float = 2.0  # a deck forecast to accelerate more over the horizon is not followed
+    follow_max_accel_m_s2: float = 2.0  # a deck that accelerated more in its memory, or is forecast to, is not followed
+    follow_min_sigma_m: float = 0.2  # nor one calmer than this (standard deviation): the network lands those
     name: str = "wave-dock-v1"
 
     def __post_init__(self) -> None:
@@ -310,7 +315,7 @@ class WaveDock(HandoverBook):
         self._open_book(self.n)
         self._docking = np.zeros(self.n, dtype=bool)  # flying a plan to a trough
         self._following = np.zeros(self.n, dtype=bool)  # flying a follow plan (follow)
-        self._follow_good = np.zeros(self.n, dtype=int)  # steps in a row the predictor's test passed
+        self._follow_err = np.full((self.follow_sustain, self.n), np.inf)  # the predictor's last tests, newest first
         self._good = np.zeros(self.n, dtype=int)
         self._tau = np.zeros(self.n)  # s to the planned trough
         self._span = np.ones(self.n)  # s from the dock's start to the trough
@@ -326,7 +331,8 @@ class WaveDock(HandoverBook):
     def reset(self, index: np.ndarray | slice) -> None:
         self._reset_book(index)
         self._docking[index] = self._following[index] = False
-        self._good[index] = self._follow_good[index] = 0
+        self._good[index] = 0
+        self._follow_err[:, index] = np.inf
         self.model_state[:, index] = 0.0
         self._open[:, index] = 0.0
         self._sxy[index] = self._sxx[index] = 0.0
@@ -471,23 +477,26 @@ class WaveDock(HandoverBook):
 
     def _dock_follow(self, z, vz, az, pad_up, accel, live) -> np.ndarray:
         """Version 5's follow plans (module docstring): a vehicle within ``max_start_gap_m``
-        over a deck the wave fit's gate refuses, moving at least ``min_sigma_m``, whose
+        over a deck the wave fit's test refuses, moving at least ``follow_min_sigma_m``, not
+        accelerating over ``follow_max_accel_m_s2`` in its memory nor in the forecast, whose
         linear predictor (:func:`ar_fit`) forecast the last ``follow_test_s`` within
-        ``follow_predictable_m``, closes the gap at ``follow_close_m_s`` on average and at
-        ``settle_m_s`` at the end, tracking the predictor's forecast of the deck."""
+        ``follow_predictable_m`` (the median of the last ``follow_sustain`` tests), closes
+        the gap at ``follow_close_m_s`` on average and at ``settle_m_s`` at the end,
+        tracking the predictor's forecast of the deck."""
         buf, count = self.deck.buf, np.minimum(self.deck.count, len(self.deck.buf))
         gap = z - pad_up - self.touchdown_m
         lag = int(round(self.follow_test_s / STEP_S))
         least = MIN_FIT + lag
         idle = live & ~self._docking & ~self._following & (self._good == 0) & (count >= least)  # the wave test fails
-        if self.min_sigma_m > 0 and idle.any():
-            idle &= self.deck.spread() >= self.min_sigma_m
-        passed = np.zeros(self.n, dtype=bool)
         if idle.any():
-            err = ar_forecast_error(buf, np.where(idle, count, 0), lag, self.follow_order)
-            passed = err < self.follow_predictable_m
-        self._follow_good = np.where(passed, self._follow_good + 1, 0)
-        could = (self._follow_good >= self.follow_sustain) & (gap > self.min_gap_m) & (gap < self.max_start_gap_m)
+            idle &= self.deck.spread() >= max(self.min_sigma_m, self.follow_min_sigma_m)
+            idle &= self._peak_accel(buf, count) < self.follow_max_accel_m_s2
+        err = np.full(self.n, np.inf)
+        if idle.any():
+            err = np.where(idle, ar_forecast_error(buf, np.where(idle, count, 0), lag, self.follow_order), np.inf)
+        self._follow_err = np.vstack([err[None], self._follow_err[:-1]])
+        passed = np.median(self._follow_err, axis=0) < self.follow_predictable_m
+        could = passed & (gap > self.min_gap_m) & (gap < self.max_start_gap_m)
         new = np.flatnonzero(could)
         if len(new):  # a deck forecast to accelerate more than the vehicle can follow is not followed
             grid = np.broadcast_to(STEP_S * np.arange(1, HORIZON + 1)[:, None], (HORIZON, len(new)))
@@ -495,7 +504,8 @@ class WaveDock(HandoverBook):
             new = new[np.abs(acc).max(axis=0) < self.follow_max_accel_m_s2]
         if len(new):
             span = np.maximum(2.0 * gap[new] / (self.follow_close_m_s + self.settle_m_s), self.trough_s[0])
-            self._following[new], self._follow_good[new] = True, 0
+            self._following[new] = True
+            self._follow_err[:, new] = np.inf
             self._tau[new], self._span[new], self._gap0[new] = span, span, gap[new]
         r = np.flatnonzero(self._following & live)
         if len(r):
@@ -506,6 +516,16 @@ class WaveDock(HandoverBook):
             return accel
         plan = self._plan(z[r], vz[r], az[r], pad_up[r], ar_ahead(buf, count, r, self.follow_order), r)
         return self._fly(accel, r, *plan, new, self._following)
+
+    @staticmethod
+    def _peak_accel(buf: np.ndarray, count: np.ndarray) -> np.ndarray:
+        """Per deck, the largest acceleration (m/s^2) its memory shows: second differences
+        over 0.2 s either side (a millimetre of the beacon's rounding reads 0.02 m/s^2
+        there). Where a deck has fewer positions, its first ones count as still."""
+        span = 2
+        acc = (buf[: -2 * span] - 2.0 * buf[span:-span] + buf[2 * span :]) / (span * STEP_S) ** 2
+        valid = np.arange(len(acc))[:, None] + 2 * span < count[None, :]
+        return np.where(valid, np.abs(acc), 0.0).max(axis=0)
 
     def _fly(self, accel, r, down, miss, new, flying) -> np.ndarray:
         """``accel`` with the vertical of the vehicles ``r`` their plans' first commands

@@ -168,8 +168,9 @@ flight). Names joined by ``+`` fly one after the other on each step's command.
 ``wave-dock-v4``    ``companion.docking.WaveDockV4``: version 3 whose plan may start while the
                     deck still rises, for the trough after its crest
 ``wave-dock-v5``    ``companion.docking.WaveDockV5``: version 4, and a deck the wave fit refuses
-                    but a linear predictor (order 12) forecast the last 1 s within 0.01 m
-                    rms, moving at least 0.1 m, is followed down from 1.5 m over the
+                    but a linear predictor (order 12) forecast the last 1 s within 0.02 m
+                    rms (the median of its last 10 tests), moving at least 0.2 m and not
+                    accelerating over 2 m/s^2, is followed down from 1.5 m over the
                     touchdown height on that predictor's forecast
 ``calm-fast-v1+``   both: the calm descent, then the dock (the shipped file from 2026-12-18,
 ``wave-dock-v1``    tenth session, to the eleventh)

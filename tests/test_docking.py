@@ -552,8 +552,8 @@ def test_the_predictors_forecast_gives_the_decks_velocity_and_acceleration():
 
 def test_version_5_follows_a_sea_deck_that_version_4_leaves_to_the_network():
     """Watched 20 s, a vehicle 1 m over the sea-like deck: the wave fit's gate refuses it,
-    so v4 never flies; v5 starts a follow plan once its predictor has passed its test 10
-    steps in a row. On the paper-like deck v5 flies as v4, step for step."""
+    so v4 never flies; v5 starts a follow plan once the median of its predictor's last 10
+    tests passes. On the paper-like deck v5 flies as v4, step for step."""
     t = np.arange(400) * STEP_S
 
     def flown(dock, deck):
@@ -563,7 +563,7 @@ def test_version_5_follows_a_sea_deck_that_version_4_leaves_to_the_network():
     sea = _sea_like(t, 0)
     assert not flown(WaveDockV4(1), sea)[0].any()
     v5_flew, v5_starts = flown(WaveDockV5(1), sea)
-    assert v5_starts.any() and np.argmax(v5_starts) >= WaveDockV5.follow_sustain - 1
+    assert v5_starts.any() and np.argmax(v5_starts) >= WaveDockV5.follow_sustain // 2  # a median of 10 tests
     paper = _paper_like(t, 0)
     np.testing.assert_array_equal(flown(WaveDockV4(1), paper)[0], flown(WaveDockV5(1), paper)[0])
 

@@ -266,7 +266,9 @@ def test_lost_beacon_fixes_are_predicted_as_the_companion_predicts_them():
         ages.append(core.fix_age_s[0])
         if core.fix_age_s[0] == 0.0:  # this step's fix arrived
             pad = core.pad
-            lat, lon, alt = pymap3d.ned2geodetic(*pad.pos_ned_m[0], *origin)
+            fix = pad.pos_ned_m[0].copy()
+            fix[2] = np.round(fix[2] * 1000) / 1000  # GLOBAL_POSITION_INT's whole mm of height
+            lat, lon, alt = pymap3d.ned2geodetic(*fix, *origin)
             assert est.on_global_position(i * 0.1, lat, lon, alt, tuple(np.round(pad.vel_ned_m_s[0] * 100) / 100))
         seen = est.state(i * 0.1)
         assert core.obs[0, PAD_VEL_D] == pytest.approx(seen.vel_ned_m_s[2], abs=1e-5)

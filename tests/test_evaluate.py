@@ -256,7 +256,8 @@ def test_a_watching_dock_is_given_the_deck_before_the_descent_as_old_as_the_obse
         assert (dock.deck.count == wants).all()
         if wants:
             ago = 0.1 * np.arange(1, wants + 1) + 0.05  # newest first, as the memory holds it
-            np.testing.assert_allclose(dock.deck.buf[:wants], -core.ship.past_heave_m(ago, index), atol=1e-9)
+            heave_mm = np.round(-core.ship.past_heave_m(ago, index) * 1000) / 1000  # the beacon's whole mm
+            np.testing.assert_allclose(dock.deck.buf[:wants], heave_mm, atol=1e-9)
 
 
 def test_vsqp_eval_watches_the_deck_before_the_descent_when_told(tmp_path, capsys):

@@ -207,9 +207,10 @@ def describe_law(law) -> str:
         if law.follow:
             text += (
                 f"; a deck that fit refuses but an order-{law.follow_order} linear predictor forecasts "
-                f"{law.follow_test_s:g} s within {law.follow_predictable_m:g} m ({law.follow_sustain} steps in a row) "
-                f"is followed down on that forecast, closing at {law.follow_close_m_s:g} m/s on average, unless it "
-                f"is forecast to accelerate over {law.follow_max_accel_m_s2:g} m/s^2"
+                f"{law.follow_test_s:g} s within {law.follow_predictable_m:g} m (the median of its last "
+                f"{law.follow_sustain} tests), moving at least {law.follow_min_sigma_m:g} m and not accelerating over "
+                f"{law.follow_max_accel_m_s2:g} m/s^2, is followed down on that forecast, closing at "
+                f"{law.follow_close_m_s:g} m/s on average"
             )
         if law.watch_s > 0:
             text += f"; over MAVLink it is given the {law.watch_s:g} s of deck seen before the descent"
@@ -282,11 +283,11 @@ def main(argv: list[str] | None = None) -> int:
     if followers:
         lines += [
             "",
-            "Over the spectral sea states the dock follows most decks down (`follow`). Their decks are noise-free "
-            "sums of harmonics, which its linear predictor forecasts within millimetres; with 1 mm of noise on "
-            "the deck it sees, its test fails and the network lands them as before (docs/training_log.md, "
-            '"Following a sea\'s deck"). On the measured records it follows few decks, and their success rates '
-            "did not move.",
+            "Over the spectral sea states the dock follows most decks down (`follow`). Their decks are "
+            "noise-free sums of harmonics, seen in the beacon's whole millimetres of height; its linear predictor "
+            "forecasts them within 2 cm over 1 s. With 1 and 3 mm of noise on top it follows fewer (sea state 4: "
+            "mean v_rel_z 0.20 and 0.25 against 0.15, the network 0.29; docs/training_log.md, "
+            '"Following a sea\'s deck"). On the measured records it follows few decks.',
         ]
     lines += [
         "",

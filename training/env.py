@@ -142,6 +142,16 @@ def beacon_velocity(vel_ned_m_s: np.ndarray) -> np.ndarray:
     return np.round(vel_ned_m_s * 100.0) / 100.0
 
 
+def beacon_position(pos_ned_m: np.ndarray) -> np.ndarray:
+    """A position as GLOBAL_POSITION_INT carries its height: whole mm down (``alt``). Its
+    latitude and longitude (1e-7 degrees, about 1 cm) are left exact. The mm matter: the
+    deck dock's follow plans (``wave-dock-v5``) fit a linear predictor to the deck's heave
+    that a millimetre of noise defeats (docs/training_log.md, "Following a sea's deck")."""
+    out = np.array(pos_ned_m, dtype=float, copy=True)
+    out[..., D] = np.round(out[..., D] * 1000.0) / 1000.0
+    return out
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines an episode. Units in the names; defaults as documented."""
@@ -420,7 +430,7 @@ class LandingCore:
         self.dist[:, index] = distances(pos - pad.pos_ned_m, vel - pad.vel_ned_m_s)
         self.pad_vel_seen[index] = beacon_velocity(pad.vel_ned_m_s)
         self.pad_acc_filter.reset(index, self.pad_vel_seen[index])
-        self.fix_pos[index] = pad.pos_ned_m
+        self.fix_pos[index] = beacon_position(pad.pos_ned_m)
         self.fix_age_s[index] = 0.0
         if self.heave_lags.size:
             depth = len(self.heave_buf)
@@ -533,7 +543,7 @@ class LandingCore:
         # a copy: the filter updates its estimate in place, a PadState handed out must not change
         acc = self.pad_acc_filter.acc.copy()
         if self.cfg.beacon_loss[1] == 0:
-            return PadState(self.pad.pos_ned_m, self.pad_vel_seen, acc)
+            return PadState(beacon_position(self.pad.pos_ned_m), self.pad_vel_seen, acc)
         # the last fix that arrived, predicted as ShipEstimator.state does
         age = self.fix_age_s[:, None]
         t_acc = np.minimum(age, ShipEstimator.ACCEL_HORIZON_S)
@@ -552,7 +562,7 @@ class LandingCore:
         got = self._noise(BEACON_LOSS_U) >= self.beacon_p
         self.pad_acc_filter.update(vel, self.fix_age_s + self.cfg.dt_s, rows=got)
         self.pad_vel_seen = np.where(got[:, None], vel, self.pad_vel_seen)
-        self.fix_pos[got] = self.pad.pos_ned_m[got]
+        self.fix_pos[got] = beacon_position(self.pad.pos_ned_m[got])
         self.fix_age_s = np.where(got, 0.0, self.fix_age_s + self.cfg.dt_s)
 
     def step(self, action: np.ndarray) -> dict[str, np.ndarray]:

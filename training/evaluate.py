@@ -118,8 +118,8 @@ def watch_deck(dock: WaveDock, core: LandingCore, index: np.ndarray, watch_s: fl
     """Give ``dock`` the deck of the slots ``index`` over the ``watch_s`` before their
     descent (at most the dock's own ``watch_s``; nothing if either is 0): the pad's heave
     at the dock's step, the newest one step before the descent (as
-    old as each slot's observations are), as the companion gives the beacon's track at
-    the landing's start (``Companion._watched_deck``)."""
+    old as each slot's observations are, in the beacon's whole mm), as the companion gives
+    the beacon's track at the landing's start (``Companion._watched_deck``)."""
     span = min(watch_s, dock.watch_s)
     count = int(round(span / DOCK_STEP_S))
     if count <= 0:
@@ -128,7 +128,10 @@ def watch_deck(dock: WaveDock, core: LandingCore, index: np.ndarray, watch_s: fl
     age = core.obs_delay_s[index]
     for delay in np.unique(age):
         rows = index[age == delay]
-        dock.watch_deck(rows, -core.ship.past_heave_m(steps + delay, rows))
+        up = -core.ship.past_heave_m(steps + delay, rows)
+        if core.cfg.pad_observation == "beacon":  # the beacon's height in whole mm, as the live deck's
+            up = np.round(up * 1000.0) / 1000.0
+        dock.watch_deck(rows, up)
 
 
 def _kinematics(core: LandingCore) -> Kinematics:
