@@ -591,7 +591,7 @@ def test_version_5_hands_a_followed_vehicle_over_for_good():
 @pytest.mark.slow
 def test_watched_version_5_lands_sea_state_3_softer_than_version_4_and_the_paper_case_as_it():
     """The first 60 validation episodes, 20 s watched: on sea state 3 v5 follows the deck
-    and its mean impact is under two thirds of v4's (100 episodes: 0.09 against 0.24 m/s),
+    and its mean impact is under two thirds of v4's (200 episodes: 0.149 against 0.245 m/s),
     landing as often; on the paper case it lands as v4 does."""
     out = {}
     for version in ("v4", "v5"):
