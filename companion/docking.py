@@ -496,7 +496,7 @@ class WaveDock(HandoverBook):
             err = np.where(idle, ar_forecast_error(buf, np.where(idle, count, 0), lag, self.follow_order), np.inf)
         self._follow_err = np.vstack([err[None], self._follow_err[:-1]])
         passed = np.median(self._follow_err, axis=0) < self.follow_predictable_m
-        could = passed & (gap > self.min_gap_m) & (gap < self.max_start_gap_m)
+        could = passed & idle & (gap > self.min_gap_m) & (gap < self.max_start_gap_m)  # a candidate now, too
         new = np.flatnonzero(could)
         if len(new):  # a deck forecast to accelerate more than the vehicle can follow is not followed
             grid = np.broadcast_to(STEP_S * np.arange(1, HORIZON + 1)[:, None], (HORIZON, len(new)))
