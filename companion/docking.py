@@ -235,16 +235,23 @@ def ar_run(coef: np.ndarray, y: np.ndarray, steps: int) -> np.ndarray:
     return out
 
 
-def ar_forecast_error(buf: np.ndarray, count: np.ndarray, lag: int, order: int) -> np.ndarray:
-    """Per deck, the rms error of the predictor fitted on its positions up to ``lag`` steps
-    ago over the ``lag`` since (inf where there are too few positions)."""
+def forecast_error(buf: np.ndarray, count: np.ndarray, lag: int, rise) -> np.ndarray:
+    """Per deck, the rms error over the last ``lag`` positions of a forecast made from those
+    before them (inf where there are too few): ``rise(past)`` gives, from the positions up to
+    ``lag`` steps ago ``(L, m)`` (newest first), the ``lag`` after them ``(lag, m)`` as rises
+    over the newest."""
     err = np.full(buf.shape[1], np.inf)
     for length, cols in _by_length(count, MIN_FIT + lag):
         past = buf[lag:length, cols]
-        coef, y = ar_fit(past, order)
-        ahead = ar_run(coef, y, lag) + past[0]
-        err[cols] = np.sqrt(np.mean((ahead - buf[:lag, cols][::-1]) ** 2, axis=0))
+        seen = buf[:lag, cols][::-1]  # oldest first, as the forecast runs
+        err[cols] = np.sqrt(np.mean((past[0][None] + rise(past) - seen) ** 2, axis=0))
     return err
+
+
+def ar_forecast_error(buf: np.ndarray, count: np.ndarray, lag: int, order: int) -> np.ndarray:
+    """Per deck, the rms error of the predictor fitted on its positions up to ``lag`` steps
+    ago over the ``lag`` since (inf where there are too few positions)."""
+    return forecast_error(buf, count, lag, lambda past: ar_run(*ar_fit(past, order), lag))
 
 
 def ar_ahead(buf: np.ndarray, count: np.ndarray, rows: np.ndarray, order: int):
@@ -404,14 +411,8 @@ class WaveDock(HandoverBook):
         """Per deck, the rms error of the wave fitted on its positions up to ``test_s`` ago
         over the ``test_s`` since (inf where there are too few positions)."""
         lag = int(round(test_s / STEP_S))
-        err = np.full(self.n, np.inf)
-        for length, cols in _by_length(count, MIN_FIT + lag):
-            past = buf[lag:length, cols]
-            omega, coef, _ = fit_wave(past, STEP_S)
-            rise, _, _ = wave_ahead(omega, coef, STEP_S * np.arange(1, lag + 1))
-            seen = buf[:lag, cols][::-1]  # oldest first, as the forecast runs
-            err[cols] = np.sqrt(np.mean((past[0][None] + rise - seen) ** 2, axis=0))
-        return err
+        ahead = STEP_S * np.arange(1, lag + 1)
+        return forecast_error(buf, count, lag, lambda past: wave_ahead(*fit_wave(past, STEP_S)[:2], ahead)[0])
 
     def command(self, k, accel: np.ndarray, tracker: CrestTracker | None = None) -> np.ndarray:
         """``accel`` with the vertical axis of the docking vehicles planned by this law. A

@@ -258,11 +258,10 @@ def test_a_companion_that_fails_to_start_leaves_its_error_in_the_row():
     assert "latency_lead" in row["companion_error"], row
 
 
-def test_a_blind_descents_files_are_kept_for_reading(tmp_path, monkeypatch):
-    """A landing the matrix counts as a blind descent (an unsafe contact in GUIDED, the
-    companion's summary without a touchdown record) leaves its files under ``keep_blind``;
-    a safe one leaves nothing. The three processes are stood in for: the SITL's report
-    and the companion's summary are written where their arguments say."""
+def _stand_in_landing(monkeypatch, outcome: str, rc: int) -> None:
+    """Stand in for a landing's three processes: the SITL's report (a touchdown at 1.56
+    m/s in GUIDED where its arguments say ``unsafe``, else 0.2) and the companion's summary
+    (``outcome``, no touchdown record, exit status ``rc``), written where their arguments say."""
 
     class Proc:
         def __init__(self, args, **kwargs):
@@ -278,11 +277,20 @@ def test_a_blind_descents_files_are_kept_for_reading(tmp_path, monkeypatch):
             return 0
 
     def call(args, **kwargs):
-        write_json_atomic(args[args.index("--summary-json") + 1], {"outcome": "aborted", "at_touchdown": None})
-        return 1
+        write_json_atomic(args[args.index("--summary-json") + 1], {"outcome": outcome, "at_touchdown": None})
+        return rc
 
     monkeypatch.setattr(fault_matrix.subprocess, "Popen", Proc)
     monkeypatch.setattr(fault_matrix.subprocess, "call", call)
+
+
+def test_a_blind_descents_files_are_kept_for_reading(tmp_path, monkeypatch):
+    """A landing the matrix counts as a blind descent (an unsafe contact in GUIDED, the
+    companion's summary without a touchdown record) leaves its files under ``keep_blind``;
+    a safe one leaves nothing. The three processes are stood in for: the SITL's report
+    and the companion's summary are written where their arguments say."""
+
+    _stand_in_landing(monkeypatch, "aborted", 1)
     kept = tmp_path / "blind"
     unsafe = fault_matrix.Cell("unsafe", sitl=("--note", "unsafe"))
     row = fault_matrix.run_landing(unsafe, "ppo", 7, 1.0, "paper", 30.0, keep_blind=kept)
@@ -299,24 +307,7 @@ def test_a_kept_landing_of_a_policy_file_is_one_folder(tmp_path, monkeypatch):
     under ``landings/``, not in folders nested after the file's path. The processes are
     stood in for, as above."""
 
-    class Proc:
-        def __init__(self, args, **kwargs):
-            if "--report-json" in args:
-                report = {"touchdowns": [{"impact_m_s": 0.2, "offset_m": 0.1, "mode": "GUIDED"}]}
-                write_json_atomic(args[args.index("--report-json") + 1], report)
-
-        def terminate(self):
-            pass
-
-        def wait(self, timeout=None):
-            return 0
-
-    def call(args, **kwargs):
-        write_json_atomic(args[args.index("--summary-json") + 1], {"outcome": "landed", "at_touchdown": None})
-        return 0
-
-    monkeypatch.setattr(fault_matrix.subprocess, "Popen", Proc)
-    monkeypatch.setattr(fault_matrix.subprocess, "call", call)
+    _stand_in_landing(monkeypatch, "landed", 0)
     kept = tmp_path / "landings"
     fault_matrix.run_landing(fault_matrix.Cell("loss 10%"), "ppo:runs/s/v.npz", 3, 1.0, "paper", 30.0, keep=kept)
     assert [p.name for p in kept.iterdir()] == ["loss_10%-ppo:runs_s_v.npz-3"]

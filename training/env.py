@@ -142,13 +142,18 @@ def beacon_velocity(vel_ned_m_s: np.ndarray) -> np.ndarray:
     return np.round(vel_ned_m_s * 100.0) / 100.0
 
 
+def beacon_height(height_m: np.ndarray) -> np.ndarray:
+    """A height as GLOBAL_POSITION_INT carries it (``alt``): whole mm."""
+    return np.round(np.asarray(height_m, dtype=float) * 1000.0) / 1000.0
+
+
 def beacon_position(pos_ned_m: np.ndarray) -> np.ndarray:
-    """A position as GLOBAL_POSITION_INT carries its height: whole mm down (``alt``). Its
+    """A position as GLOBAL_POSITION_INT carries its height (:func:`beacon_height`). Its
     latitude and longitude (1e-7 degrees, about 1 cm) are left exact. The mm matter: the
     deck dock's follow plans (``wave-dock-v5``) fit a linear predictor to the deck's heave
     that a millimetre of noise defeats (docs/training_log.md, "Following a sea's deck")."""
     out = np.array(pos_ned_m, dtype=float, copy=True)
-    out[..., D] = np.round(out[..., D] * 1000.0) / 1000.0
+    out[..., D] = beacon_height(out[..., D])
     return out
 
 

@@ -21,7 +21,7 @@ from companion.docking import STEP_S as DOCK_STEP_S
 from companion.guidance import GuidanceLaw, Kinematics, PpoGuidance, dock_of, make_guidance
 from companion.observation import accel_to_action
 from sitl.ship import RecordedShip
-from training.env import METRICS, OUTCOMES, EnvConfig, LandingCore, env_config
+from training.env import METRICS, OUTCOMES, EnvConfig, LandingCore, beacon_height, env_config
 
 GuidanceFactory = Callable[[int], GuidanceLaw]
 
@@ -130,7 +130,7 @@ def watch_deck(dock: WaveDock, core: LandingCore, index: np.ndarray, watch_s: fl
         rows = index[age == delay]
         up = -core.ship.past_heave_m(steps + delay, rows)
         if core.cfg.pad_observation == "beacon":  # the beacon's height in whole mm, as the live deck's
-            up = np.round(up * 1000.0) / 1000.0
+            up = beacon_height(up)
         dock.watch_deck(rows, up)
 
 
