@@ -410,15 +410,17 @@ class Sitl:
             "signing": {k: sum(c[k] for c in sign) for k in sign[0]} if sign else None,
         }
 
-    def write_report(self) -> None:
+    def write_report(self, durable: bool = False) -> None:
+        """The report, rewritten at each touchdown without an fsync (the loop must not wait
+        on the disk: vsqp_common.files.write_text_atomic) and at the close with one."""
         if self.cfg.report_json:
             try:
-                write_json_atomic(self.cfg.report_json, self.report())
+                write_json_atomic(self.cfg.report_json, self.report(), durable=durable)
             except OSError as exc:
                 print(f"vsqp-sitl: cannot write {self.cfg.report_json}: {exc}", file=sys.stderr)
 
     def close(self) -> None:
-        self.write_report()
+        self.write_report(durable=True)
         for link in self.links:
             link.close()
         self.links = []

@@ -355,6 +355,35 @@ def test_stalls_are_counted_once_each_with_their_worst_lag():
     assert c.stalls == 2 and c.total_s() == pytest.approx(0.38)
 
 
+def test_the_report_at_a_touchdown_does_not_wait_on_the_disk(tmp_path, monkeypatch):
+    """Rewritten at each touchdown inside the physics loop, the report skips the fsync (one
+    took 1.3 s under disk load: a stall the 10x loop made up flat out, which the companion
+    read as 2.4 s of silence and aborted on); the one at the close is durable."""
+    import json
+
+    import vsqp_common.files
+    from sitl.autopilot import Touchdown
+    from sitl.vsqp_sitl import Sitl, SitlConfig
+    from tests.sitl_harness import free_udp_port
+
+    synced = []
+    monkeypatch.setattr(vsqp_common.files.os, "fsync", lambda fd: synced.append(fd))
+    report = tmp_path / "sitl.json"
+    sim = Sitl(SitlConfig(out=(f"udp:127.0.0.1:{free_udp_port()}",), report_json=str(report)))
+    step = sim.ap.step
+
+    def step_to_a_touchdown(dt_s):
+        step(dt_s)
+        sim.ap.touchdowns.append(Touchdown(sim.t_s, 0.2, 0.3, 0.01, False, True, "GUIDED"))
+
+    monkeypatch.setattr(sim.ap, "step", step_to_a_touchdown)
+    sim.tick()
+    assert [td["impact_m_s"] for td in json.loads(report.read_text())["touchdowns"]] == [0.2]
+    assert synced == []  # written whole, not synced
+    sim.close()
+    assert len(synced) == 1
+
+
 @pytest.mark.slow
 def test_a_stalled_sitl_counts_the_stall():
     """SIGSTOP the SITL (10x) for 0.6 s: the stall is in its counters (and so in the fault

@@ -9,21 +9,27 @@ from pathlib import Path
 from typing import Any
 
 
-def write_text_atomic(path: str | Path, text: str) -> Path:
-    """Write ``text`` to a temp file beside ``path``, fsync it, then rename it over ``path``."""
+def write_text_atomic(path: str | Path, text: str, durable: bool = True) -> Path:
+    """Write ``text`` to a temp file beside ``path``, fsync it, then rename it over ``path``.
+
+    ``durable=False`` skips the fsync, for a file rewritten while a real-time loop waits on
+    it (the SITL's report at each touchdown): a reader, and a process killed after the
+    rename, still see the old file or the new one whole; only a power cut may lose the
+    latest. Under disk load an fsync took 1.3 s, a stall the loop then made up flat out."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with open(tmp, "w") as f:
         f.write(text)
         f.flush()
-        os.fsync(f.fileno())
+        if durable:
+            os.fsync(f.fileno())
     os.replace(tmp, path)
     return path
 
 
-def write_json_atomic(path: str | Path, data: Any, indent: int | None = 2) -> Path:
-    return write_text_atomic(path, json.dumps(data, indent=indent, default=str) + "\n")
+def write_json_atomic(path: str | Path, data: Any, indent: int | None = 2, durable: bool = True) -> Path:
+    return write_text_atomic(path, json.dumps(data, indent=indent, default=str) + "\n", durable)
 
 
 def write_between(path: str | Path, begin: str, end: str, lines: list[str]) -> Path:
