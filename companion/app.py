@@ -1389,6 +1389,7 @@ class Companion:
         law = self.descent_law
         out["descent_law_s"] = None if law is None else float(law.flown_steps[0]) / self.cfg.rate_hz
         out["dock_s"] = None if self.dock is None else float(self.dock.flown_steps[0]) / self.cfg.rate_hz  # of those
+        out["follow_s"] = None if self.dock is None else float(self.dock.follow_steps[0]) / self.cfg.rate_hz  # of those
         out["dock_loop_delay_s"] = None if self.dock is None else float(self.dock.loop_delay_s[0])  # the last told
         out["messages"] = dict(self.counts, rejected_vehicle=self.vehicle.rejected, rejected_ship=self.ship.rejected)
         return out

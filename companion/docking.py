@@ -322,6 +322,7 @@ class WaveDock(HandoverBook):
         self._open_book(self.n)
         self._docking = np.zeros(self.n, dtype=bool)  # flying a plan to a trough
         self._following = np.zeros(self.n, dtype=bool)  # flying a follow plan (follow)
+        self._followed = np.zeros(self.n, dtype=int)  # steps flown on follow plans, since the reset
         self._follow_err = np.full((self.follow_sustain, self.n), np.inf)  # the predictor's last tests, newest first
         self._good = np.zeros(self.n, dtype=int)
         self._tau = np.zeros(self.n)  # s to the planned trough
@@ -338,6 +339,7 @@ class WaveDock(HandoverBook):
     def reset(self, index: np.ndarray | slice) -> None:
         self._reset_book(index)
         self._docking[index] = self._following[index] = False
+        self._followed[index] = 0
         self._good[index] = 0
         self._follow_err[:, index] = np.inf
         self.model_state[:, index] = 0.0
@@ -376,6 +378,11 @@ class WaveDock(HandoverBook):
     def loop_delay_s(self) -> np.ndarray:
         """Per vehicle, the loop delay planned through (s, in steps of ``STEP_S / LEAD_SUBSTEPS``)."""
         return self._lead_q * (STEP_S / LEAD_SUBSTEPS)
+
+    @property
+    def follow_steps(self) -> np.ndarray:
+        """Steps each vehicle flew on follow plans since its reset (of :attr:`flown_steps`)."""
+        return self._followed.copy()
 
     def _advance(self, x: np.ndarray, rows: np.ndarray, scale: np.ndarray, last: int, newest: int) -> np.ndarray:
         """The model's states ``x`` ``(ns, len(rows))`` at the observation's instant carried
@@ -434,6 +441,7 @@ class WaveDock(HandoverBook):
             out = self._dock(z, vz, az, pad_up, accel, live)
         self._flew = self._docking | self._following
         self._flown += self._flew
+        self._followed += self._following
         self._track(z, vz, az, out)
         return out
 

@@ -1694,6 +1694,7 @@ def test_a_hold_mid_descent_hands_the_descent_law_over_for_good():
     assert s["descent_law_s"] == 0.0  # it never flew here (its tracker is the policy's, not fed)
     assert make()[0].summary()["descent_law_s"] is None  # a law without one
     assert s["dock_s"] is None and make()[0].summary()["dock_s"] is None  # no dock in either
+    assert s["follow_s"] is None
 
 
 @dataclass
@@ -1734,6 +1735,7 @@ def test_the_deck_dock_flies_only_over_a_fast_loop_told_its_delay():
         assert not calm.handed_over[0] or calm.flown_steps[0] > 0  # its own handovers only
         assert comp.dock is dock and any("deck dock off" in t for t in logs) == (not docks)
         assert comp.summary()["dock_s"] == 0.0  # it never flew: pid-rel's deck is not fed to its tracker
+        assert comp.summary()["follow_s"] == 0.0
 
 
 def test_a_dock_that_asks_is_given_the_deck_seen_before_the_descent():

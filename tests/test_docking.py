@@ -562,10 +562,14 @@ def test_version_5_follows_a_sea_deck_that_version_4_leaves_to_the_network():
 
     sea = _sea_like(t, 0)
     assert not flown(WaveDockV4(1), sea)[0].any()
-    v5_flew, v5_starts = flown(WaveDockV5(1), sea)
+    v5 = WaveDockV5(1)
+    v5_flew, v5_starts = flown(v5, sea)
     assert v5_starts.any() and np.argmax(v5_starts) >= WaveDockV5.follow_sustain // 2  # a median of 10 tests
+    assert v5.follow_steps[0] == v5.flown_steps[0] == v5_flew.sum()  # each step it flew, a follow plan's
     paper = _paper_like(t, 0)
-    np.testing.assert_array_equal(flown(WaveDockV4(1), paper)[0], flown(WaveDockV5(1), paper)[0])
+    v5 = WaveDockV5(1)
+    np.testing.assert_array_equal(flown(WaveDockV4(1), paper)[0], flown(v5, paper)[0])
+    assert v5.flown_steps[0] > 0 and v5.follow_steps[0] == 0  # trough plans only
 
 
 def test_version_5_hands_a_followed_vehicle_over_for_good():

@@ -217,6 +217,7 @@ def run_landing(
         "round_trip_s": summary.get("round_trip_s"),  # TIMESYNC, vehicle seconds: the loop's own delay
         "descent_law_s": summary.get("descent_law_s"),  # seconds the policy file's descent law flew
         "dock_s": summary.get("dock_s"),  # of those, its deck dock's
+        "follow_s": summary.get("follow_s"),  # of those, on follow plans (wave-dock-v5)
         # the SITL's own stalls (a busy machine: more than 50 ms behind its speed-up)
         "sitl_stalls": truth.get("stalls"),
         "sitl_stalled_s": truth.get("stalled_wall_s"),
