@@ -48,6 +48,7 @@ bench: $(STAMP)
 	$(PY) tools/bench/companion_latency.py
 	$(PY) tools/bench/train_speed.py
 	$(PY) tools/bench/pad_accel.py
+	$(PY) tools/bench/report_write.py --load-mb 1500
 
 # The shipped policy's recipe from scratch, in one command (training/configs/shipped.chain.yaml).
 train: $(STAMP)
