@@ -76,8 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     med = {k: statistics.median(v) * 1e3 for k, v in times.items()}
     worst = {k: max(v) * 1e3 for k, v in times.items()}
     print(f"background writer: {args.load_mb} MiB passes; {args.writes} writes of each kind, alternated")
-    print(f"durable (fsync): median {med[True]:8.2f} ms  worst {worst[True]:8.1f} ms")
-    print(f"no fsync:        median {med[False]:8.2f} ms  worst {worst[False]:8.1f} ms")
+    for label, durable in (("durable (fsync):", True), ("no fsync:", False)):
+        print(f"{label:<17}median {med[durable]:8.2f} ms  worst {worst[durable]:8.1f} ms")
     print(f"ratio durable / not: median {med[True] / med[False]:.1f}x, worst {worst[True] / worst[False]:.1f}x")
     return 0
 
