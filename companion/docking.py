@@ -500,9 +500,7 @@ class WaveDock(HandoverBook):
         if idle.any():
             idle &= self.deck.spread() >= max(self.min_sigma_m, self.follow_min_sigma_m)
             idle &= self._peak_accel(buf, count) < self.follow_max_accel_m_s2
-        err = np.full(self.n, np.inf)
-        if idle.any():
-            err = np.where(idle, ar_forecast_error(buf, np.where(idle, count, 0), lag, self.follow_order), np.inf)
+        err = ar_forecast_error(buf, np.where(idle, count, 0), lag, self.follow_order)  # inf where not a candidate
         self._follow_err = np.vstack([err[None], self._follow_err[:-1]])
         passed = np.median(self._follow_err, axis=0) < self.follow_predictable_m
         could = passed & idle & (gap > self.min_gap_m) & (gap < self.max_start_gap_m)  # a candidate now, too
