@@ -103,6 +103,35 @@ def test_a_guidance_name_says_which_policy_file_it_flies():
     assert agreement.policy_digest("ppo") == shipped.identity and agreement.policy_digest("pid-abs") is None
 
 
+def test_the_agreement_judges_a_sitl_landing_as_the_env_judges_an_episode():
+    """At the first truth row over the deck and within the env's landing height (0.1 m) of
+    the pad, not at the contact: a vehicle that comes down at 0.3 m/s relative and then
+    creeps the last 0.1 m at 0.05 is judged at 0.3, as the env ends its episode there."""
+    t = np.arange(0.0, 10.0, 0.01)
+    falling = t < 3.015  # 0.1 m between the rows at 3.00 and 3.01 s, then creeping
+    height = np.where(falling, 1.0015 - 0.3 * t, 0.0955 - 0.05 * (t - 3.015))
+    closing = np.where(falling, 0.3, 0.05)
+    pad_d = 0.2 * np.sin(t)  # a heaving pad: heights are taken over it
+    pad_vel = 0.2 * np.cos(t)
+    zero = np.zeros_like(t)
+    truth = {"t_s": t, "pos_n": zero + 0.03, "pos_e": zero - 0.04, "pos_d": pad_d - height, "vel_n": zero}
+    truth |= {"vel_e": zero, "vel_d": pad_vel + closing, "pad_pos_n": zero, "pad_pos_e": zero, "pad_pos_d": pad_d}
+    truth |= {"pad_vel_n": zero, "pad_vel_e": zero, "pad_vel_d": pad_vel}
+    at = agreement.at_landing_height(truth, start_s=0.5)
+    assert at["outcome"] == "landed" and at["v_rel_z"] == pytest.approx(0.3)
+    assert at["ttc"] == pytest.approx(2.51) and at["d_xy"] == pytest.approx(0.05)
+    assert at["v_dz"] == pytest.approx(abs(pad_vel[301] + 0.3))
+    off_deck = truth | {"pos_n": zero + 5.0}  # beside the deck: no touchdown, as in the env
+    assert agreement.at_landing_height(off_deck, start_s=0.5) is None
+    # the physical contact, from the SITL's report: its first touchdown, crashed if hard or not ours
+    summary = {"outcome": "landed", "ttc": 12.0}
+    td = {"impact_m_s": 0.2, "vel_d_m_s": 0.1, "offset_m": 0.1, "on_deck": True, "mode": "GUIDED"}
+    assert agreement.at_contact({"touchdowns": [td]}, summary)["outcome"] == "landed"
+    assert agreement.at_contact({"touchdowns": [td | {"impact_m_s": 0.6}]}, summary)["outcome"] == "crashed"
+    assert agreement.at_contact({"touchdowns": [td | {"mode": "LAND"}]}, summary)["outcome"] == "crashed"
+    assert agreement.at_contact({"touchdowns": []}, summary | {"outcome": "aborted"})["outcome"] == "aborted"
+
+
 def test_demo_runs(capsys):
     demo.main(["--episodes", "5", "--record", "/nonexistent.csv"])
     out = capsys.readouterr().out

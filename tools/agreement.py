@@ -3,8 +3,22 @@
 Runs ``--episodes`` landings of ``vsqp-companion`` (in this process) against
 ``sitl/vsqp_sitl.py --ship csv:RECORD --seed i`` (6th-order model, MAVLink over loopback,
 at ``--speedup``), and ``vsqp-eval`` (4th-order model, no transport) on the same
-record with the same number of episodes, and prints both summaries and the gap in mean
+record with the same number of episodes, and prints the summaries and the gap in mean
 ``v_rel_z`` (target: within 0.05 m/s).
+
+Each SITL landing is judged by the SITL's ground truth, two ways:
+
+- ``sitl``: as ``vsqp-eval`` judges an episode, at the first instant the vehicle is over
+  the deck and at most the env's ``landing_height_m`` (0.1 m, the paper's landing
+  condition) above the pad, from the SITL's ``--truth-log`` (every physics step); ``ttc``
+  from the companion's first guidance step. The gap is this one's.
+- ``sitl_contact``: at the physical contact, from its ``--report-json``. Below 0.1 m the
+  policy flies where training never took it: on the USV record it took 2.5 s more and
+  touched down at half the speed (docs/results.md, "SITL loop against the offline
+  evaluation").
+
+The companion's own estimate of the impact (its summary's) is kept as
+``companion_v_rel_z_mean``: it is what a flight without a SITL would have.
 
     python -m tools.agreement [--record runs/ship/usv.csv] [--episodes 50] [--guidance ppo]
         [--speedup 1] [--json docs/agreement.json]
@@ -16,39 +30,106 @@ Real time by default: a faster SITL stretches every wall-clock delay of the loop
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import sys
+import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from companion.app import CompanionConfig
 from companion.cli import run as fly
 from companion.guidance import guidance_policy
 from tools.demo import free_port, start_sitl
+from tools.loop_check import LoopCheckError, read_rows
+from training.env import EnvConfig
 from training.evaluate import run_episodes, scenario_config, summarise
 from vsqp_common.files import write_json_atomic
 
 REPO = Path(__file__).resolve().parents[1]
+ENV = EnvConfig()  # the gym's landing test: its height, impact and offset limits, the deck's size
+NAN = float("nan")
+NO_TOUCHDOWN = {"v_dz": NAN, "v_rel_z": NAN, "d_xy": NAN, "ttc": NAN}
+TRUTH_COLUMNS = ("t_s", *(f"{q}_{a}" for q in ("pos", "vel", "pad_pos", "pad_vel") for a in ("n", "e", "d")))
 
 
 def sitl_episode(record: Path, seed: int, guidance: str, speedup: float, extra: tuple[str, ...] = ()) -> dict:
+    """One landing: the companion's summary, with ``contact`` and ``landing_height`` (its
+    truth at the physical contact and at the env's landing height: :func:`at_contact`,
+    :func:`at_landing_height`)."""
     port = free_port()
-    sitl = start_sitl(
-        port, "--ship", f"csv:{record}", "--seed", str(seed), "--speedup", str(speedup), *extra, quiet=True
-    )
-    try:
-        return fly(
-            CompanionConfig(guidance=guidance),
-            f"udp:127.0.0.1:{port}",
-            None,
-            None,
-            None,
-            None,
-            wall_timeout_s=120,
-            quiet=True,
-        )
-    finally:
-        sitl.terminate()
-        sitl.wait(timeout=10)
+    with tempfile.TemporaryDirectory(prefix="vsqp-agree-") as tmp:
+        tmp = Path(tmp)
+        report, truth_log, trace = tmp / "sitl.json", tmp / "truth.csv", tmp / "guidance.csv"
+        args = ("--ship", f"csv:{record}", "--seed", str(seed), "--speedup", str(speedup))
+        sitl = start_sitl(port, *args, "--report-json", str(report), "--truth-log", str(truth_log), *extra, quiet=True)
+        try:
+            cfg = CompanionConfig(guidance=guidance)
+            summary = fly(
+                cfg, f"udp:127.0.0.1:{port}", None, None, None, None, wall_timeout_s=120, quiet=True, trace_csv=trace
+            )
+        finally:
+            sitl.terminate()
+            sitl.wait(timeout=10)
+        try:
+            contact = at_contact(json.loads(report.read_text()), summary)
+        except (OSError, ValueError):
+            contact = {"outcome": summary["outcome"], **NO_TOUCHDOWN}
+        try:
+            start_s = float(read_rows(trace, ("t_s",))["t_s"][0])
+            crossing = at_landing_height(read_rows(truth_log, TRUTH_COLUMNS), start_s)
+        except LoopCheckError:  # no guidance step (an abort before the landing) or no truth
+            crossing = None
+    return {
+        **summary,
+        "contact": contact,
+        "landing_height": crossing or {"outcome": summary["outcome"], **NO_TOUCHDOWN},
+    }
+
+
+def at_contact(report: dict, summary: dict) -> dict:
+    """The first physical contact of the SITL's report, judged as the gym judges a
+    touchdown (landed: on the deck, in the companion's mode, within the impact and offset
+    limits; crashed otherwise); ``ttc`` the companion's. Without one, its outcome."""
+    touchdowns = report.get("touchdowns", [])
+    if not touchdowns:
+        return {"outcome": summary["outcome"], **NO_TOUCHDOWN}
+    first = touchdowns[0]
+    v_rel_z, d_xy = abs(first["impact_m_s"]), first["offset_m"]
+    soft = first["on_deck"] and first["mode"] == "GUIDED" and v_rel_z <= ENV.max_impact_m_s and d_xy <= ENV.max_offset_m
+    ttc = summary["ttc"] if summary["ttc"] is not None else NAN
+    return {
+        "outcome": "landed" if soft else "crashed",
+        "v_dz": abs(first["vel_d_m_s"]),
+        "v_rel_z": v_rel_z,
+        "d_xy": d_xy,
+        "ttc": ttc,
+    }
+
+
+def at_landing_height(truth: dict[str, np.ndarray], start_s: float) -> dict | None:
+    """The first truth row from ``start_s`` (the first guidance step) with the vehicle over
+    the deck and at most ``landing_height_m`` above the pad: the env's touchdown test
+    (``training.env``, "Episode end"), judged as it judges one. None: never there."""
+    rel = {a: truth[f"pos_{a}"] - truth[f"pad_pos_{a}"] for a in ("n", "e", "d")}
+    half = ENV.deck_half_width_m
+    over = (np.abs(rel["n"]) <= half) & (np.abs(rel["e"]) <= half)
+    hit = np.flatnonzero((truth["t_s"] >= start_s) & over & (-rel["d"] <= ENV.landing_height_m))
+    if not hit.size:
+        return None
+    i = int(hit[0])
+    v_rel_z = abs(float(truth["vel_d"][i] - truth["pad_vel_d"][i]))
+    d_xy = math.hypot(float(rel["n"][i]), float(rel["e"][i]))
+    soft = v_rel_z <= ENV.max_impact_m_s and d_xy <= ENV.max_offset_m
+    return {
+        "outcome": "landed" if soft else "crashed",
+        "v_dz": abs(float(truth["vel_d"][i])),
+        "v_rel_z": v_rel_z,
+        "d_xy": d_xy,
+        "ttc": float(truth["t_s"][i]) - start_s,
+    }
 
 
 def policy_digest(guidance: str) -> str | None:
@@ -73,35 +154,41 @@ def main(argv: list[str] | None = None) -> int:
     for i in range(args.episodes):
         s = sitl_episode(args.record, i, args.guidance, args.speedup, ("--model", str(args.model)))
         loop.append(s)
-        print(f"SITL episode {i:3d}: {s['outcome']:<9} v_rel_z {s['v_rel_z']}  v_dz {s['v_dz']}", flush=True)
-    infos = [
-        {
-            "outcome": s["outcome"],
-            **{k: (s[k] if s[k] is not None else float("nan")) for k in ("v_dz", "v_rel_z", "d_xy", "ttc")},
-        }
-        for s in loop
-    ]
-    sitl_summary = summarise(infos, guidance=args.guidance, scenario=f"csv:{args.record} (SITL loop)")
-    offline, _ = run_episodes(args.guidance, scenario_config(f"csv:{args.record}"), args.episodes, 0)
-    eval_summary = summarise(
-        offline, guidance=args.guidance, scenario=f"csv:{args.record} (vsqp-eval)", judge="contact"
-    )
-    gap = None
-    if sitl_summary["v_rel_z"]["mean"] is not None and eval_summary["v_rel_z"]["mean"] is not None:
-        gap = sitl_summary["v_rel_z"]["mean"] - eval_summary["v_rel_z"]["mean"]
-    for name, s in (("SITL loop", sitl_summary), ("vsqp-eval", eval_summary)):
+        h, c = s["landing_height"], s["contact"]
         print(
-            f"{name:<10} success {100 * s['success_rate']:5.1f} %  mean v_rel_z {s['v_rel_z']['mean']}  "
+            f"SITL episode {i:3d}: at 0.1 m {h['outcome']:<9} v_rel_z {h['v_rel_z']:.3f} ttc {h['ttc']:.1f}  "
+            f"at contact v_rel_z {c['v_rel_z']:.3f} ttc {c['ttc']:.1f}  (companion: {s['outcome']}, {s['v_rel_z']})",
+            flush=True,
+        )
+    scenario = f"csv:{args.record}"
+    sitl = summarise([s["landing_height"] for s in loop], guidance=args.guidance, scenario=f"{scenario} (SITL loop)")
+    contact = summarise([s["contact"] for s in loop], guidance=args.guidance, scenario=f"{scenario} (SITL, contact)")
+    own = [s["v_rel_z"] for s in loop if s["v_rel_z"] is not None]
+    contact["companion_v_rel_z_mean"] = sum(own) / len(own) if own else None  # the companion's own estimate
+    offline, _ = run_episodes(args.guidance, scenario_config(scenario), args.episodes, 0)
+    eval_summary = summarise(offline, guidance=args.guidance, scenario=f"{scenario} (vsqp-eval)", judge="contact")
+
+    def gap(a: dict) -> float | None:
+        x, y = a["v_rel_z"]["mean"], eval_summary["v_rel_z"]["mean"]
+        return None if x is None or y is None else x - y
+
+    for name, s in (("SITL loop", sitl), ("SITL, contact", contact), ("vsqp-eval", eval_summary)):
+        print(
+            f"{name:<14} success {100 * s['success_rate']:5.1f} %  mean v_rel_z {s['v_rel_z']['mean']}  "
             f"mean v_dz {s['v_dz']['mean']}  mean ttc {s['ttc']['mean']}"
         )
-    print(f"gap in mean v_rel_z (SITL - eval): {gap}  ({time.perf_counter() - t0:.0f} s)")
+    print(f"gap in mean v_rel_z (SITL - eval): {gap(sitl)}; at the contact {gap(contact)}")
+    print(f"({time.perf_counter() - t0:.0f} s)")
     if args.json:
         write_json_atomic(
             args.json,
             {
-                "sitl": sitl_summary,
+                "sitl": sitl,
+                "sitl_contact": contact,
                 "eval": eval_summary,
-                "gap_v_rel_z": gap,
+                "gap_v_rel_z": gap(sitl),
+                "gap_v_rel_z_contact": gap(contact),
+                "judge": f"SITL truth at {ENV.landing_height_m} m over the pad, as vsqp-eval",
                 "speedup": args.speedup,
                 "policy_digest": policy_digest(args.guidance),
             },

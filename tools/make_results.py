@@ -371,14 +371,28 @@ def main(argv: list[str] | None = None) -> int:
             "companion over MAVLink against the SITL (6th-order model, 100 Hz physics), and `vsqp-eval` "
             "(4th-order model) on the same record, 50 episodes each.",
             "",
+            "Each SITL landing is judged by the SITL's truth as `vsqp-eval` judges an episode: at the first "
+            "instant over the deck and within 0.1 m of the pad (the env's touchdown, the paper's landing "
+            "condition), its `ttc` from the first guidance step. The row *at contact* is the physical "
+            "touchdown below that. Files written before 2026-12-25 have no such rows: their SITL row is the "
+            "companion's own estimate of its contact, which read the SITL's soft touchdowns late, as the "
+            "deck carried the vehicle (0.00 against a truth of 0.09 m/s, 2026-12-25).",
+            "",
             "| file | policy | speed-up | loop | success | mean v_rel_z | mean v_dz | mean ttc | gap in mean v_rel_z |",
             "|---|---|---:|---|---:|---:|---:|---:|---:|",
         ]
         shipped_digest = shipped.identity
         for f, a in rows:
-            for name, key in (("SITL + companion", "sitl"), ("vsqp-eval", "eval")):
+            judged = "sitl_contact" in a  # by the SITL's truth (2026-12-25 on); before, the companion's estimate
+            loops = [("SITL + companion, its own estimate", "sitl", "gap_v_rel_z")]
+            if judged:
+                loops = [
+                    ("SITL + companion, at 0.1 m", "sitl", "gap_v_rel_z"),
+                    ("SITL + companion, at contact", "sitl_contact", "gap_v_rel_z_contact"),
+                ]
+            for name, key, gap_key in (*loops, ("vsqp-eval", "eval", None)):
                 x = a[key]
-                gap = f"{a['gap_v_rel_z']:+.3f}" if key == "sitl" else ""
+                gap = f"{a[gap_key]:+.3f}" if gap_key and a.get(gap_key) is not None else ""
                 speedup = f"{a['speedup']:g}" if key == "sitl" and "speedup" in a else ""
                 flown = "this one" if a.get("policy_digest") == shipped_digest else "**an earlier one**"
                 lines.append(
