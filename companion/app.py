@@ -186,9 +186,14 @@ def imu_stamp(time_usec: int, arrival_s: float) -> float:
     return min(t, arrival_s)
 
 
+def _closing(sample: dict[str, float]) -> float:
+    """A contact sample's vertical velocity towards the pad (down-positive), as the beacon gives the pad's."""
+    return sample["vel_d"] - sample["pad_vel_d"]
+
+
 def _rel_speed(sample: dict[str, float]) -> float:
     """A contact sample's vertical speed relative to the pad, as the beacon gives the pad's."""
-    return abs(sample["vel_d"] - sample["pad_vel_d"])
+    return abs(_closing(sample))
 
 
 class Companion:
@@ -255,7 +260,7 @@ class Companion:
         self.guidance_start_s: float | None = None
         self.approach_ok_since_s: float | None = None
         self.last_height_m = math.inf
-        self.recent_samples: deque[dict[str, float]] = deque()  # the contact samples of the last IMPACT_WINDOW_S
+        self.recent_samples: deque[dict[str, float]] = deque()  # the contact samples of the last CONTACT_LOOKBACK_S
         self.gates_since_mono: float | None = None
         self.commanding = False
         self.status_line = ""
@@ -451,15 +456,25 @@ class Companion:
             self.ship.heave_history(now_s)[None],
         )
 
-    CONTACT_WINDOW_S = 0.3  # samples before a contact the autopilot reported that may hold the impact
-    IMPACT_WINDOW_S = 1.0  # samples kept for the velocity jump (before the contact)
+    # Samples kept before a contact: one seen late (the vehicle carried by the deck while the
+    # pad estimate reads it a few mm up, until the autopilot's land detector speaks after its
+    # 1 s on the ground, or the pad reads right) still has the approach it hit the deck with.
+    CONTACT_LOOKBACK_S = 2.0
+    CONTACT_BAND_M = 0.01  # the pad estimate's error near the deck (the beacon's pad a few cm off at times)
+    REACH_MARGIN = 1.5  # a sample's approach times its gap to the next, times this: the deck within reach
+    IMPACT_WINDOW_S = 1.0  # samples before the contact searched for the velocity jump
+    # This long within CONTACT_BAND_M of the pad, the vehicle is on the deck: carried by it
+    # while the pad estimate reads it a few mm up, and kept from the land detector's 1 s on
+    # the ground by the policy's commands (the SITL lifts a vehicle off that asks to climb).
+    DWELL_S = 0.5
     SETTLE_S = 0.3  # vehicle seconds of samples after a contact before the impact is judged
     DECK_MATCH_M_S = 0.35  # on the deck: its velocity within this of the beacon's (the beacon's error)
     FLIGHT_BRAKE_MARGIN = 1.5  # a faster drop than this times the vertical acceleration limit is a contact
 
     def _track_contact(self, now_s: float) -> None:
-        """Touchdown from the estimates: the first state at or below the pad; the impact
-        is taken from the last state above it (the one the vehicle hit the deck with).
+        """Touchdown from the estimates: the first state at or below the pad, or the one that
+        ends DWELL_S within CONTACT_BAND_M of it; the impact is taken from the state the
+        vehicle hit the deck with (``_contact_sample``).
         After the contact the samples go on being kept for ``_judge_impact``, and during a
         climb-out for ``_deck_strike``."""
         if self.supervisor.phase not in (Phase.LANDING, Phase.TOUCHDOWN, Phase.CLIMB_OUT):
@@ -471,6 +486,7 @@ class Companion:
         height = -rel[2]
         sample = {
             "t": now_s,
+            "h": height,
             "d_xy": math.hypot(rel[0], rel[1]),
             "vel_d": float(self.vehicle.vel[2]),
             "pad_vel_d": float(pad.vel_ned_m_s[2]),
@@ -481,11 +497,12 @@ class Companion:
         on_ground = self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
         # a pad extrapolated over a beacon outage is no contact: only the autopilot's word then
         pad_seen = self.ship.age_s(now_s) <= self.supervisor.limits.ship_stale_near_deck_s
-        contact = (height <= 0.0 and pad_seen) or on_ground
+        samples = [*self.recent_samples, sample]
+        contact = ((height <= 0.0 or self._dwelt(samples)) and pad_seen) or on_ground
         if self.supervisor.phase == Phase.LANDING and contact and self.touchdown is None:
-            self.touchdown = self._touchdown_from(self.recent_samples[-1] if self.recent_samples else sample)
+            self.touchdown = self._touchdown_from(self._contact_sample(samples))
         self.recent_samples.append(sample)
-        while now_s - self.recent_samples[0]["t"] > self.IMPACT_WINDOW_S:
+        while now_s - self.recent_samples[0]["t"] > self.CONTACT_LOOKBACK_S:
             self.recent_samples.popleft()
         self.last_height_m = height
 
@@ -502,6 +519,7 @@ class Companion:
     CONFIRM_S = 8.0
     DISARM_RETRY_S = 0.5  # vehicle seconds between disarms while the autopilot refuses them
     PRESS_M_S = 0.3  # the descent relative to the deck flown after a contact until confirmed
+    PRESS_LEAD_MAX_S = 0.3  # the press's deck velocity predicted at most this far on (a round trip)
 
     def confirmation(self) -> str | None:
         """How the autopilot says the vehicle is down: ``landed state``, ``disarm accepted``
@@ -525,13 +543,22 @@ class Companion:
         second touches down at the press's speed.
 
         The deck's vertical velocity is added only while the beacon is fresh: projected on
-        from a stale fix, a rising deck's would become a climb away from the deck."""
+        from a stale fix, a rising deck's would become a climb away from the deck. It is the
+        deck's one round trip on (the beacon's fix is that old when the target is flown): a
+        rising deck that slows at 1.7 m/s^2 rose 0.2 m/s slower by then than the beacon
+        said, and a target following the beacon climbed off it (the SITL lifts off a vehicle
+        asking to rise 0.2 m/s faster than the deck) over a 50 ms link; the deck then fell
+        away, a false contact, and the landing that went on ran out of time (the fault
+        matrix's 10 % + 50 ms cell, docs/reliability.md, "The companion's impact
+        estimate")."""
         pad = self.ship.state(now_s) or self.ship.last
         target = np.zeros(3)
         if pad is not None:
             target[:2] = self._follow_xy(pad)
             if self.ship.age_s(now_s) <= self.supervisor.limits.ship_stale_near_deck_s:
-                target[2] = float(np.clip(pad.vel_ned_m_s[2], -self.HOLD_MAX_CLIMB_M_S, self.HOLD_MAX_CLIMB_M_S))
+                ahead_s = min(self.round_trip.estimate_s() or 0.0, self.PRESS_LEAD_MAX_S)
+                deck_d = pad.vel_ned_m_s[2] + pad.acc_ned_m_s2[2] * ahead_s
+                target[2] = float(np.clip(deck_d, -self.HOLD_MAX_CLIMB_M_S, self.HOLD_MAX_CLIMB_M_S))
         target[2] += self.PRESS_M_S
         self._send_velocity(target, now_s)
         if now_s - self._disarm_sent_s >= self.DISARM_RETRY_S - 1e-9:
@@ -610,6 +637,51 @@ class Companion:
         if abs(after["vel_d"] - after["pad_vel_d"]) <= self.DECK_MATCH_M_S:
             td.v_rel_z, td.v_dz = before["vel_d"] - after["vel_d"], abs(before["vel_d"])
             td.impact_from = "velocity jump"
+
+    def _dwelt(self, samples: list[dict[str, float]]) -> bool:
+        """The latest of ``samples`` end a run of at least DWELL_S within CONTACT_BAND_M of the pad."""
+        run_start = None
+        for s in reversed(samples):
+            if s["h"] > self.CONTACT_BAND_M:
+                break
+            run_start = s["t"]
+        return run_start is not None and samples[-1]["t"] - run_start >= self.DWELL_S
+
+    def _contact_sample(self, samples: list[dict[str, float]]) -> dict[str, float]:
+        """The sample the vehicle hit the deck with, for the relative-state impact, of
+        ``samples`` (oldest first, the last at or after the contact): the one closing on the
+        pad fastest of its entry into CONTACT_BAND_M of the pad (the first of the latest run
+        of samples within it), the sample after the entry, and the one before it if the deck
+        was within its reach (:meth:`_in_reach`). A vehicle carried by the deck closes on it
+        at about zero, so a contact seen late (the pad estimate a few mm low, the vehicle
+        carried until the land detector speaks) keeps its approach; later samples do not
+        count (on a deck whose velocity the beacon smooths, their closing speeds are its
+        error: the fastest of many over-reads the impact).
+
+        If the latest sample is not within the band (a pad estimate further off; the
+        autopilot's word), the samples in reach up to the first at or below the pad stand
+        in for the entry (the last sample, if none is)."""
+        i = len(samples)
+        while i > 0 and samples[i - 1]["h"] <= self.CONTACT_BAND_M:
+            i -= 1
+        if i < len(samples):
+            entry = samples[i : i + 2]
+            if i > 0 and self._in_reach(samples[i - 1], samples[i]["t"]):
+                entry = [samples[i - 1], *entry]
+        else:
+            entry = []
+            for a, b in zip(samples, [*samples[1:], None], strict=True):
+                if self._in_reach(a, a["t"] if b is None else b["t"]):
+                    entry.append(a)
+                    if a["h"] <= 0.0:
+                        break
+        return max(entry or samples[-1:], key=_closing)
+
+    def _in_reach(self, s: dict[str, float], next_t_s: float) -> bool:
+        """The deck was within reach of sample ``s`` before the next one, at ``next_t_s``: it
+        was at most CONTACT_BAND_M over the pad plus REACH_MARGIN times its closing speed
+        over the gap."""
+        return s["h"] <= self.CONTACT_BAND_M + self.REACH_MARGIN * max(_closing(s), 0.0) * (next_t_s - s["t"])
 
     def _touchdown_from(self, s: dict[str, float]) -> Touchdown:
         start = self.guidance_start_s if self.guidance_start_s is not None else s["t"]
@@ -734,10 +806,8 @@ class Companion:
             and self.confirmation() is not None
         ):
             # The autopilot saw the contact first (landed state, or a crash disarm): a touchdown,
-            # not a mode loss. The latest sample may already be on the deck (moving with it),
-            # so the impact is the hardest of the last CONTACT_WINDOW_S.
-            window = [x for x in self.recent_samples if self.recent_samples[-1]["t"] - x["t"] <= self.CONTACT_WINDOW_S]
-            self.touchdown = self._touchdown_from(max(window, key=_rel_speed))
+            # not a mode loss. The latest samples may already be on the deck (moving with it).
+            self.touchdown = self._touchdown_from(self._contact_sample(list(self.recent_samples)))
         if phase == Phase.LANDING and self.touchdown is not None:
             self._touchdown(now)
             return
@@ -1293,14 +1363,12 @@ class Companion:
     def _deck_strike(self) -> Touchdown | None:
         """A climb-out ended by a disarm on the deck (the autopilot's crash disarm, or
         landed): the deck rose into the vehicle while it climbed away. Its impact is the
-        hardest of the last CONTACT_WINDOW_S of samples, and its verdict "abort", so the
+        one it was struck with (``_contact_sample``), and its verdict "abort", so the
         summary says the companion was aborting on fresh data when it was struck."""
         near = self.last_height_m < self.FALSE_CONTACT_M or self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
         if self.armed or not near or not self.recent_samples:
             return None
-        last = self.recent_samples[-1]["t"]
-        window = [x for x in self.recent_samples if last - x["t"] <= self.CONTACT_WINDOW_S]
-        return replace(self._touchdown_from(max(window, key=_rel_speed)), verdict="abort")
+        return replace(self._touchdown_from(self._contact_sample(list(self.recent_samples))), verdict="abort")
 
     def _finish(self, outcome: str, reason: str) -> None:
         self.outcome = outcome

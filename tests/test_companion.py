@@ -671,6 +671,44 @@ def test_the_press_ignores_a_stale_beacons_deck_velocity():
     assert late and all(v[2] == pytest.approx(Companion.PRESS_M_S) for v in late)
 
 
+def test_the_press_follows_the_deck_one_round_trip_on():
+    """On a 0.2 s round trip, the vehicle down on a heaving deck (1 m, 4.2 s) as it rises
+    at 1 m/s and slows at 1.7 m/s^2: the press's vertical target is the deck's velocity
+    0.2 s on plus PRESS_M_S, not the beacon's (a climb about 0.3 m/s faster than the deck
+    by the time it is flown, which lifted a vehicle off the deck in the SITL)."""
+    amp, w = 1.0, 1.5
+    contact = (math.pi + math.acos(2.0 / 3.0)) / w  # rising at 1 m/s, slowing at 1.68 m/s^2
+
+    def deck(t):
+        return np.array([0.0, 0.0, amp * math.sin(w * t)]), np.array([0.0, 0.0, amp * w * math.cos(w * t)])
+
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+
+    def step(over_m):
+        world.pad = list(deck(world.t + 0.05))
+        world.veh[0], world.veh[1] = world.pad[0] - np.array([0.0, 0.0, over_m]), world.pad[1].copy()
+        world.step()
+
+    while world.t < 1.0:
+        step(1.0)
+    sent = out.timesyncs[-1]
+    comp.on_message(Msg("TIMESYNC", tc1=123, ts1=sent), sent / 1e9 + 0.2)  # echoed 0.2 s later
+    assert comp.round_trip.estimate_s() == pytest.approx(0.2, abs=1e-6)
+    while world.t < contact + 2 * math.pi / w - 1.0:  # a heave period over the deck, landing
+        step(1.0)
+    assert comp.supervisor.phase == Phase.LANDING
+    contact += 2 * math.pi / w
+    while world.t < contact:
+        step(0.2)
+    while not out.velocities:  # carried by the deck
+        step(0.0)
+    _, vel_then = deck(world.t + 0.2)  # when the target is flown
+    assert vel_then[2] < -0.2  # still rising
+    assert out.velocities[-1][1][2] == pytest.approx(vel_then[2] + Companion.PRESS_M_S, abs=0.1)
+
+
 def test_a_pilot_taking_the_vehicle_during_the_touchdown_ends_it_at_once():
     comp, out, world = on_the_pad_answering_disarms(None, 1.0)
     assert comp.supervisor.phase == Phase.TOUCHDOWN
@@ -1386,6 +1424,48 @@ def test_crash_disarm_after_the_vehicle_settled_on_the_deck_keeps_the_impact():
             break
     s = comp.summary()
     assert s["outcome"] == "crashed" and s["v_rel_z"] == pytest.approx(1.2, abs=0.05)
+
+
+@pytest.mark.parametrize("seen_by", ["landed state", "height", "dwell"])
+def test_a_soft_contact_seen_late_keeps_the_impact_of_its_approach(seen_by):
+    """The vehicle touches a still deck at 0.12 m/s and is carried by it, but the beacon's
+    pad reads 5 mm low: the estimates keep it 5 mm up. The contact is seen 0.3 s later, by
+    the autopilot's landed state or when the pad reads right, or, with neither, after
+    DWELL_S that near the pad. Too soft for a velocity jump (under the flight's braking),
+    the impact is the approach's relative speed, not the glued samples' zero (the SITL's
+    soft touchdowns on the USV record read 0.00 so, against a truth of 0.09 m/s:
+    docs/reliability.md, "The companion's impact estimate")."""
+    comp, out = make(approach_height_m=1.0)
+    world = World(comp, veh_pos=(0.0, 0.0, -1.0))
+    world.start()
+    world.run(3.0)
+    assert comp.supervisor.phase == Phase.LANDING
+    world.pad[0] = np.array([0.0, 0.0, 0.005])  # the beacon's pad, 5 mm below the deck
+    world.veh[1] = np.array([0.0, 0.0, 0.12])
+    while world.veh[0][2] + world.veh[1][2] * 0.05 < 0.0:
+        world.veh[0] = world.veh[0] + world.veh[1] * 0.05
+        world.step()
+    world.veh[0], world.veh[1] = np.zeros(3), np.zeros(3)  # on the deck, carried by it
+    on_deck_s = world.t
+    world.run(0.3)
+    assert comp.touchdown is None  # not seen yet
+    if seen_by == "landed state":
+        world.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
+    elif seen_by == "height":
+        world.pad[0] = np.zeros(3)
+    while comp.touchdown is None and world.t < on_deck_s + 2.0:
+        world.step()
+    assert world.t - on_deck_s <= Companion.DWELL_S + 0.2
+    if seen_by == "dwell":  # nothing else says so
+        assert world.t - on_deck_s >= Companion.DWELL_S
+    world.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND  # the autopilot's word, for the end
+    for _ in range(round((Companion.CONFIRM_S + 2.0) / 0.05)):
+        world.step()
+        if comp.outcome:
+            break
+    s = comp.summary()
+    assert s["at_touchdown"]["impact_from"] == "relative state"
+    assert s["outcome"] == "landed" and s["v_rel_z"] == pytest.approx(0.12, abs=0.02)
 
 
 def takeoff_world():
