@@ -7,7 +7,7 @@ plus a ship landing beacon (sysid 17), on the same links:
               [--ship paper|paper-train|spectral:HS,TP|seastate:N|csv:FILE] [--model 6|4]
               [--physics-hz 100] [--speedup K] [--start airborne|deck] [--wind A]
               [--sensor-noise K] [--seed S] [--tlog FILE] [--truth-log FILE]
-              [--signing-key FILE] [--config sitl.yaml] [--duration S]
+              [--signing-key FILE] [--config sitl.yaml] [--duration S] [--beacon-offset-d M]
 
 ``--out`` sends to that address and takes replies from it (MAVProxy's and ArduPilot's
 ``--out``): ``udp:H:P`` is pymavlink's ``udpout``; ``tcp:H:P`` connects out. ``--master``
@@ -153,6 +153,7 @@ class SitlConfig:
     signing_key: str | None = None
     report_json: str | None = None  # touchdowns and counters, rewritten atomically at each touchdown and at exit
     ship_rate_hz: float = 10.0
+    beacon_offset_d_m: float = 0.0  # the beacon puts the pad this far below the deck (a survey or lever-arm error)
     origin_lat_deg: float = 51.9
     origin_lon_deg: float = 3.5
     deck_alt_m: float = 5.0
@@ -178,6 +179,8 @@ class SitlConfig:
             raise SitlConfigError(f"--model-lag must be in [0, 0.5] s, got {self.model_lag_s}")
         if self.autopilot not in ("ardupilot", "px4"):
             raise SitlConfigError(f"--autopilot must be ardupilot or px4, got {self.autopilot!r}")
+        if not abs(self.beacon_offset_d_m) <= 1.0:
+            raise SitlConfigError(f"--beacon-offset-d must be within 1 m, got {self.beacon_offset_d_m}")
         if self.start not in ("airborne", "deck"):
             raise SitlConfigError(f"--start must be airborne or deck, got {self.start!r}")
         if not self.out and not self.master:
@@ -834,7 +837,7 @@ class Sitl:
                 m.MAV_TYPE_SURFACE_BOAT, m.MAV_AUTOPILOT_GENERIC, 0, 0, m.MAV_STATE_ACTIVE, 3
             )
         if name == "GLOBAL_POSITION_INT":
-            p = pad.pos_ned_m[0] + self.noise(0.02)
+            p = pad.pos_ned_m[0] + self.noise(0.02) + np.array([0.0, 0.0, self.cfg.beacon_offset_d_m])
             v = pad.vel_ned_m_s[0]
             lat, lon, alt = self.geodetic(p)
             return m.MAVLink_global_position_int_message(
@@ -877,6 +880,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--truth-log", help="CSV of the ground truth at every physics step (for tools.loop_check)")
     p.add_argument("--signing-key", help="file whose first line is the signing passphrase")
     p.add_argument("--ship-rate", type=float, dest="ship_rate_hz")
+    p.add_argument(
+        "--beacon-offset-d",
+        type=float,
+        dest="beacon_offset_d_m",
+        help="fault: the beacon reports the pad this many m below the deck (negative: above)",
+    )
     p.add_argument("--duration", type=float, dest="duration_s", help="stop after this simulated time")
     p.add_argument(
         "--wait-for-client", action="store_true", default=None, help="start the clock when a client first speaks"

@@ -425,3 +425,25 @@ def test_a_build_without_highres_imu_denies_it_and_streams_scaled_imu_on_request
         m = wait_for(c, is_("SCALED_IMU"), 5)
         assert m is not None and abs(m.zacc + 1000) < 100  # hovering: -1 g on the body z axis, in milli-g
         assert wait_for(c, is_("HIGHRES_IMU"), 1.0) is None
+
+
+def test_a_beacon_offset_puts_the_reported_pad_below_the_deck():
+    """``--beacon-offset-d`` (a survey or lever-arm error): the beacon's fix is the pad's
+    position that far down, the vehicle's state and the touchdown physics untouched; more
+    than 1 m is refused."""
+    from sitl.vsqp_sitl import Sitl, SitlConfig, SitlConfigError
+    from tests.sitl_harness import free_udp_port
+
+    def fix(offset_m):
+        sim = Sitl(SitlConfig(out=(f"udp:127.0.0.1:{free_udp_port()}",), beacon_offset_d_m=offset_m))
+        try:
+            return sim.ship_message("GLOBAL_POSITION_INT"), sim.vehicle_message("LOCAL_POSITION_NED")
+        finally:
+            sim.close()
+
+    (ship0, veh0), (ship3, veh3) = fix(0.0), fix(0.03)
+    assert ship0.relative_alt - ship3.relative_alt == 30 and ship0.alt - ship3.alt == pytest.approx(30, abs=1)
+    assert (ship3.lat, ship3.lon, ship3.vz) == (ship0.lat, ship0.lon, ship0.vz)
+    assert (veh3.x, veh3.y, veh3.z) == (veh0.x, veh0.y, veh0.z)
+    with pytest.raises(SitlConfigError, match="beacon-offset-d"):
+        SitlConfig(out=("udp:127.0.0.1:1",), beacon_offset_d_m=1.5)

@@ -102,6 +102,9 @@ DIAGNOSTIC_CELLS: list[Cell] = [
         Cell(f"{c.name}, accel model", c.relay, c.sitl, ("--accel-model", "on"))
         for c in (_link(0, 0), _link(0.1, 0.05))
     ),
+    # the beacon's pad a little below the deck (a survey or lever-arm error): a vehicle on the
+    # deck reads as just above it (docs/reliability.md, "The companion's impact estimate")
+    *(Cell(f"beacon {cm} cm low", sitl=("--beacon-offset-d", str(cm / 100))) for cm in (1, 3)),
     # the SITL speaking PX4 (OFFBOARD, COM_OF_LOSS_T), the companion engaging OFFBOARD itself
     *(Cell(f"{c.name}, px4", c.relay, ("--autopilot", "px4"), ("--engage",)) for c in (_link(0, 0), _link(0.1, 0.05))),
 ]
