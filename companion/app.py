@@ -497,11 +497,10 @@ class Companion:
         on_ground = self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
         # a pad extrapolated over a beacon outage is no contact: only the autopilot's word then
         pad_seen = self.ship.age_s(now_s) <= self.supervisor.limits.ship_stale_near_deck_s
-        samples = [*self.recent_samples, sample]
-        contact = ((height <= 0.0 or self._dwelt(samples)) and pad_seen) or on_ground
-        if self.supervisor.phase == Phase.LANDING and contact and self.touchdown is None:
-            self.touchdown = self._touchdown_from(self._contact_sample(samples))
         self.recent_samples.append(sample)
+        contact = ((height <= 0.0 or self._dwelt(self.recent_samples)) and pad_seen) or on_ground
+        if self.supervisor.phase == Phase.LANDING and contact and self.touchdown is None:
+            self.touchdown = self._touchdown_from(self._contact_sample(list(self.recent_samples)))
         while now_s - self.recent_samples[0]["t"] > self.CONTACT_LOOKBACK_S:
             self.recent_samples.popleft()
         self.last_height_m = height
@@ -638,7 +637,7 @@ class Companion:
             td.v_rel_z, td.v_dz = before["vel_d"] - after["vel_d"], abs(before["vel_d"])
             td.impact_from = "velocity jump"
 
-    def _dwelt(self, samples: list[dict[str, float]]) -> bool:
+    def _dwelt(self, samples: deque[dict[str, float]]) -> bool:
         """The latest of ``samples`` end a run of at least DWELL_S within CONTACT_BAND_M of the pad."""
         run_start = None
         for s in reversed(samples):

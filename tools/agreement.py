@@ -44,7 +44,7 @@ from companion.cli import run as fly
 from companion.guidance import guidance_policy
 from tools.demo import free_port, start_sitl
 from tools.loop_check import LoopCheckError, read_rows
-from training.env import EnvConfig
+from training.env import EnvConfig, reached_deck
 from training.evaluate import run_episodes, scenario_config, summarise
 from vsqp_common.files import write_json_atomic
 
@@ -110,18 +110,17 @@ def at_contact(report: dict, summary: dict) -> dict:
 
 
 def at_landing_height(truth: dict[str, np.ndarray], start_s: float) -> dict | None:
-    """The first truth row from ``start_s`` (the first guidance step) with the vehicle over
-    the deck and at most ``landing_height_m`` above the pad: the env's touchdown test
-    (``training.env``, "Episode end"), judged as it judges one. None: never there."""
-    rel = {a: truth[f"pos_{a}"] - truth[f"pad_pos_{a}"] for a in ("n", "e", "d")}
-    half = ENV.deck_half_width_m
-    over = (np.abs(rel["n"]) <= half) & (np.abs(rel["e"]) <= half)
-    hit = np.flatnonzero((truth["t_s"] >= start_s) & over & (-rel["d"] <= ENV.landing_height_m))
+    """The first truth row from ``start_s`` (the first guidance step) that passes the env's
+    touchdown test (``training.env.reached_deck``: over the deck and at most
+    ``landing_height_m`` above the pad, or in the water), judged as the env judges one.
+    None: never there."""
+    rel = np.column_stack([truth[f"pos_{a}"] - truth[f"pad_pos_{a}"] for a in ("n", "e", "d")])
+    hit = np.flatnonzero((truth["t_s"] >= start_s) & reached_deck(ENV, rel))
     if not hit.size:
         return None
     i = int(hit[0])
     v_rel_z = abs(float(truth["vel_d"][i] - truth["pad_vel_d"][i]))
-    d_xy = math.hypot(float(rel["n"][i]), float(rel["e"][i]))
+    d_xy = math.hypot(float(rel[i, 0]), float(rel[i, 1]))  # within max_offset_m: over the deck
     soft = v_rel_z <= ENV.max_impact_m_s and d_xy <= ENV.max_offset_m
     return {
         "outcome": "landed" if soft else "crashed",

@@ -310,6 +310,14 @@ def env_config(data: dict[str, Any] | EnvConfig | None = None, **overrides: Any)
     return strict_from_dict(EnvConfig, merged, "env config")
 
 
+def reached_deck(cfg: EnvConfig, rel_pos: np.ndarray) -> np.ndarray:
+    """The touchdown test of vehicles at ``rel_pos`` (N, 3) from the pad: over the deck and
+    at the landing height, or off it and in the water ("Episode end" above)."""
+    over_deck = (np.abs(rel_pos[:, N]) <= cfg.deck_half_width_m) & (np.abs(rel_pos[:, E]) <= cfg.deck_half_width_m)
+    height = -rel_pos[:, D]
+    return (over_deck & (height <= cfg.landing_height_m)) | (height <= -cfg.freeboard_m)
+
+
 class LandingCore:
     """N landing episodes stepped together: the whole environment logic, no auto-reset."""
 
@@ -603,7 +611,7 @@ class LandingCore:
             if near.size and i < substeps - 1:
                 pad_p, pad_v = _hermite(pad_before, pad, near, (i + 1) / substeps, cfg.dt_s)
                 v_pos, v_vel = self.vehicle.pos_ned_m[near], self.vehicle.vel_ned_m_s[near]
-                new = ~contact[near] & self._reached_deck(v_pos - pad_p)
+                new = ~contact[near] & reached_deck(self.cfg, v_pos - pad_p)
                 if new.any():
                     at = np.stack([v_pos, v_vel, pad_p, pad_v])[:, new]
                     at_contact[:, near[new]] = at
@@ -632,7 +640,7 @@ class LandingCore:
         height = -rel_pos[:, D]
         abs_n, abs_e = np.abs(rel_pos[:, N]), np.abs(rel_pos[:, E])
         over_deck = (abs_n <= cfg.deck_half_width_m) & (abs_e <= cfg.deck_half_width_m)
-        touchdown = contact | self._reached_deck(rel_pos)
+        touchdown = contact | reached_deck(self.cfg, rel_pos)
         d_xy = dist[POS_H]
         v_rel_z = np.abs(rel_vel[:, D])
         landed = touchdown & over_deck & (v_rel_z <= cfg.max_impact_m_s) & (d_xy <= cfg.max_offset_m)
@@ -681,14 +689,6 @@ class LandingCore:
             "d_xy": d_xy,
             "offset_ne_m": rel_pos[:, :D],  # a view of this step's own array
         }
-
-    def _reached_deck(self, rel_pos: np.ndarray) -> np.ndarray:
-        """The touchdown test of a vehicle at ``rel_pos`` from the pad: over the deck and
-        at the landing height, or off it and in the water."""
-        cfg = self.cfg
-        over_deck = (np.abs(rel_pos[:, N]) <= cfg.deck_half_width_m) & (np.abs(rel_pos[:, E]) <= cfg.deck_half_width_m)
-        height = -rel_pos[:, D]
-        return (over_deck & (height <= cfg.landing_height_m)) | (height <= -cfg.freeboard_m)
 
     def episode_infos(self, index: np.ndarray, result: dict[str, np.ndarray]) -> list[dict[str, Any]]:
         """End-of-episode infos of the slots ``index``: ``outcome``, the DESIGN.md metrics
